@@ -1,0 +1,1 @@
+"""Nash double-DQN baseline for swarm games (the paper's learning baseline)."""

@@ -1,0 +1,44 @@
+"""swarmocp: two-player general-sum differential games between swarms on a graph.
+
+The model (:class:`Graph`, :class:`SwarmGame`, presets via :func:`get_case`),
+its CasADi symbolic layer (:func:`symbolic`), policies and exact simulation
+(:func:`simulate`). This package never imports torch; the PINN lives in
+:mod:`pinn` and the Nash double-DQN in :mod:`nashq`.
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+from .cases import CASES, get_case, load_game
+from .game import SwarmGame
+from .graph import Graph
+from .model import GameAlgebra, NumpyOps
+from .policy import FeedbackPolicy, OpenLoopSchedule, Policy
+from .simulate import Trajectory, propagate, simulate
+from .states import sample_states, validate_density
+from .symbolic import SymbolicModel, symbolic
+
+try:
+    __version__ = version("swarmocp")
+except PackageNotFoundError:  # running from a source tree without installation
+    __version__ = "0+unknown"
+
+__all__ = [
+    "CASES",
+    "FeedbackPolicy",
+    "GameAlgebra",
+    "Graph",
+    "NumpyOps",
+    "OpenLoopSchedule",
+    "Policy",
+    "SwarmGame",
+    "SymbolicModel",
+    "Trajectory",
+    "__version__",
+    "get_case",
+    "load_game",
+    "propagate",
+    "sample_states",
+    "simulate",
+    "symbolic",
+    "validate_density",
+]

@@ -1,0 +1,69 @@
+"""The ``swarmocp`` command line (DESIGN.md §4).
+
+Each subcommand lives in its own module of this package with two functions:
+``add_parser(subparsers)`` that declares its arguments and ``run(args) -> int``
+that builds a config object and calls the library (no logic of its own).
+Bad input raises :class:`ValueError` (or :class:`CLIError`); :func:`main`
+turns it into one line on stderr and exit code 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from .common import CLIError
+
+__all__ = ["CLIError", "build_parser", "entry_point", "main"]
+
+#: Subcommand modules, in ``--help`` order. Optional-dependency commands
+#: import torch and friends inside ``run`` only.
+COMMANDS = ("cases", "show", "export")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit code 2 (argparse's convention)
+        raise CLIError(f"{self.prog}: {message}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .. import __version__
+
+    parser = _Parser(
+        prog="swarmocp",
+        description="Two-player general-sum differential games between swarms on a graph: "
+        "symbolic model, certified open-loop Nash ground truth, PINN and Nash-DQN solvers, "
+        "validation reports.",
+    )
+    parser.add_argument("--version", action="version", version=f"swarmocp {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMANDS:
+        module = importlib.import_module(f".{name}", __name__)
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; return the exit code (0 success, 1 failed run, 2 bad input)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return 0
+        return int(args.func(args) or 0)
+    except CLIError as exc:
+        print(f"swarmocp: error: {exc}", file=sys.stderr)
+        return 2
+    except (ValueError, TypeError, OSError) as exc:
+        print(f"swarmocp: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("swarmocp: interrupted", file=sys.stderr)
+        return 130
+
+
+def entry_point() -> None:
+    raise SystemExit(main())

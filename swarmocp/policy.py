@@ -1,0 +1,98 @@
+"""Policies: anything with ``control(t, x1, x2) -> (u1, u2)`` (DESIGN.md §3).
+
+Policies are batch-aware: ``x1``, ``x2`` have shape ``(..., M)`` and the
+controls returned have shape ``(..., E)``. Open-loop schedules, the PINN and
+the DQN all satisfy :class:`Policy`, so one rollout and one report serve
+every method.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["FeedbackPolicy", "OpenLoopSchedule", "Policy"]
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """A strategy pair: controls of both players at time ``t`` in joint state ``(x1, x2)``."""
+
+    def control(self, t: float, x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ...
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class OpenLoopSchedule:
+    """Piecewise-constant open-loop controls of both players.
+
+    Parameters
+    ----------
+    times : ndarray, shape (K+1,)
+        Interval boundaries ``0 = t_0 < t_1 < ... < t_K = T``.
+    u1, u2 : ndarray, shape (K, E)
+        Controls, constant on ``[t_k, t_{k+1})``.
+    """
+
+    times: np.ndarray
+    u1: np.ndarray
+    u2: np.ndarray
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.times, dtype=float)
+        u1 = np.atleast_2d(np.asarray(self.u1, dtype=float))
+        u2 = np.atleast_2d(np.asarray(self.u2, dtype=float))
+        if t.ndim != 1 or t.size < 2:
+            raise ValueError(f"`times` must be a 1-D array of at least 2 boundaries; got shape "
+                             f"{t.shape}")
+        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+            raise ValueError("`times` must be finite and strictly increasing")
+        for name, u in (("u1", u1), ("u2", u2)):
+            if u.shape[0] != t.size - 1:
+                raise ValueError(f"`{name}` must have one row per interval ({t.size - 1}); got "
+                                 f"shape {u.shape}")
+            if not np.all(np.isfinite(u)):
+                raise ValueError(f"`{name}` must be finite")
+        if u1.shape != u2.shape:
+            raise ValueError(f"`u1` and `u2` must have the same shape; got {u1.shape} and "
+                             f"{u2.shape}")
+        for name, arr in (("times", t), ("u1", u1), ("u2", u2)):
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    @property
+    def n_intervals(self) -> int:
+        return self.times.size - 1
+
+    def interval(self, t: float) -> int:
+        """Index ``k`` with ``t_k <= t < t_{k+1}`` (the last interval for ``t >= t_K``)."""
+        k = int(np.searchsorted(self.times, t, side="right")) - 1
+        return min(max(k, 0), self.n_intervals - 1)
+
+    def control(self, t: float, x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        k = self.interval(t)
+        shape = np.shape(x1)[:-1] + (self.u1.shape[1],)
+        return np.broadcast_to(self.u1[k], shape), np.broadcast_to(self.u2[k], shape)
+
+    def with_player(self, player: int, u: np.ndarray) -> OpenLoopSchedule:
+        """The schedule with player ``player``'s (1 or 2) controls replaced by ``u``."""
+        if player == 1:
+            return OpenLoopSchedule(times=self.times, u1=u, u2=self.u2)
+        if player == 2:
+            return OpenLoopSchedule(times=self.times, u1=self.u1, u2=u)
+        raise ValueError(f"`player` must be 1 or 2; got {player!r}")
+
+
+class FeedbackPolicy:
+    """Wrap a function ``fn(t, x1, x2) -> (u1, u2)`` as a :class:`Policy`."""
+
+    def __init__(self, fn: Callable[[float, np.ndarray, np.ndarray],
+                                    tuple[np.ndarray, np.ndarray]], name: str = "feedback"):
+        self._fn = fn
+        self.name = name
+
+    def control(self, t: float, x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self._fn(t, x1, x2)
