@@ -127,7 +127,8 @@ class SwarmGame:
         known_top = {"name", "horizon", "alpha", "graph"}
         extra = set(data) - known_top
         if extra:
-            raise ValueError(f"{source}: unknown key(s) {sorted(extra)}; expected {sorted(known_top)}")
+            raise ValueError(f"{source}: unknown key(s) {sorted(extra)}; "
+                             f"expected {sorted(known_top)}")
         graph = data.get("graph")
         if not isinstance(graph, dict):
             raise ValueError(f"{source}: missing table `[graph]`")

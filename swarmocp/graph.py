@@ -180,7 +180,7 @@ class Graph:
         return f"{s + 1}->{t + 1}"
 
     def generator(self, u: np.ndarray) -> np.ndarray:
-        """Generator ``A(u) = sum_e u_e B_e``, shape ``(..., M, M)`` for ``u`` of shape ``(..., E)``.
+        """Generator ``A(u) = sum_e u_e B_e``, shape ``(..., M, M)`` for ``u`` ``(..., E)``.
 
         ``dx/dt = A(u) x`` for column vectors ``x``.
         """

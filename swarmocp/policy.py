@@ -74,7 +74,7 @@ class OpenLoopSchedule:
 
     def control(self, t: float, x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         k = self.interval(t)
-        shape = np.shape(x1)[:-1] + (self.u1.shape[1],)
+        shape = (*np.shape(x1)[:-1], self.u1.shape[1])
         return np.broadcast_to(self.u1[k], shape), np.broadcast_to(self.u2[k], shape)
 
     def with_player(self, player: int, u: np.ndarray) -> OpenLoopSchedule:

@@ -132,7 +132,7 @@ def _simulate_feedback(game: SwarmGame, policy: Policy, x1: np.ndarray, x2: np.n
 
     def ctrl(tk: float, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ua, ub = policy.control(tk, a, b)
-        shape = a.shape[:-1] + (game.n_edges,)
+        shape = (*a.shape[:-1], game.n_edges)
         return (game.clip_control(np.broadcast_to(np.asarray(ua, float), shape)),
                 game.clip_control(np.broadcast_to(np.asarray(ub, float), shape)))
 
