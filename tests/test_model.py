@@ -91,10 +91,11 @@ def test_payoff_gradients_match_finite_differences_and_closed_form(rng):
         for a, b in zip(x1, x2, strict=True):
             d1, d2 = (np.asarray(v).ravel() for v in sym.payoff_gradients(a, b))
             h = 1e-6
-            fd1 = np.array([(float(sym.payoffs(a + h * e, b)[0]) - float(sym.payoffs(a - h * e, b)[0]))
-                            / (2 * h) for e in np.eye(m)])
-            fd2 = np.array([(float(sym.payoffs(a, b + h * e)[1]) - float(sym.payoffs(a, b - h * e)[1]))
-                            / (2 * h) for e in np.eye(m)])
+            g = sym.payoffs
+            fd1 = np.array([(float(g(a + h * e, b)[0]) - float(g(a - h * e, b)[0])) / (2 * h)
+                            for e in np.eye(m)])
+            fd2 = np.array([(float(g(a, b + h * e)[1]) - float(g(a, b - h * e)[1])) / (2 * h)
+                            for e in np.eye(m)])
             np.testing.assert_allclose(d1, fd1, atol=1e-7)
             np.testing.assert_allclose(d2, fd2, atol=1e-7)
             # The paper's closed form: softmax_j(a w) [1 + a (w_j - S_a(w))], w = x1 - x2.

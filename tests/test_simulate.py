@@ -113,7 +113,7 @@ def test_realized_schedule_resimulates_feedback_exactly(four_region):
 
 def test_open_loop_schedule_control_lookup(two_region):
     sched = so.OpenLoopSchedule(times=[0, 1, 2.5], u1=[[0, 1], [1, 0]], u2=[[1, 1], [0, 0]])
-    u1, u2 = sched.control(0.5, np.array([0.5, 0.5]), None)
+    u1, _ = sched.control(0.5, np.array([0.5, 0.5]), None)
     np.testing.assert_array_equal(u1, [0, 1])
     u1, _ = sched.control(1.0, np.zeros((3, 2)), None)
     assert u1.shape == (3, 2)

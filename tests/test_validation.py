@@ -21,7 +21,7 @@ def test_graph_errors():
         so.Graph.from_edges(3, [(-1, 2)])
     with pytest.raises(ValueError, match=r"u_min > u_max \(2.0 > 1.0\)"):
         so.Graph.from_edges(2, [(0, 1)], u_min=2.0, u_max=1.0)
-    with pytest.raises(ValueError, match="`u_max` of edge 1 must be non-negative.*got -0.5"):
+    with pytest.raises(ValueError, match=r"`u_max` of edge 1 must be non-negative.*got -0\.5"):
         so.Graph.from_edges(2, [(0, 1), (1, 0)], u_max=[1.0, -0.5])
     with pytest.raises(ValueError, match="`u_min` of edge 0 must be finite; got nan"):
         so.Graph.from_edges(2, [(0, 1)], u_min=math.nan)
@@ -60,7 +60,7 @@ def test_game_errors(key, value, pattern):
 
 
 def test_game_type_errors():
-    with pytest.raises(TypeError, match="`graph` must be a swarmocp.Graph"):
+    with pytest.raises(TypeError, match=r"`graph` must be a swarmocp\.Graph"):
         so.SwarmGame(graph="ring")  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="`alpha` must be a number"):
         so.SwarmGame(graph=so.Graph.ring(3), alpha="1")  # type: ignore[arg-type]
