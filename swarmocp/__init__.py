@@ -13,7 +13,7 @@ from .game import SwarmGame
 from .graph import Graph
 from .model import GameAlgebra, NumpyOps
 from .policy import FeedbackPolicy, OpenLoopSchedule, Policy
-from .simulate import Trajectory, propagate, simulate
+from .simulate import Trajectory, costates, propagate, simulate
 from .states import sample_states, validate_density
 from .symbolic import SymbolicModel, symbolic
 
@@ -34,6 +34,7 @@ __all__ = [
     "SymbolicModel",
     "Trajectory",
     "__version__",
+    "costates",
     "get_case",
     "load_game",
     "propagate",

@@ -16,7 +16,7 @@ from scipy.linalg import expm
 from .game import SwarmGame
 from .policy import OpenLoopSchedule, Policy
 
-__all__ = ["DEFAULT_DT", "Trajectory", "propagate", "simulate"]
+__all__ = ["DEFAULT_DT", "Trajectory", "costates", "propagate", "simulate"]
 
 #: Default feedback step: 250 steps over the paper's T = 2.5.
 DEFAULT_DT = 0.01
@@ -206,3 +206,28 @@ def simulate(game: SwarmGame, policy: Policy, x1_0: np.ndarray, x2_0: np.ndarray
         raise ValueError(f"`dt` must be in (0, T={game.horizon}]; got {dt!r}")
     return _simulate_feedback(game, policy, x1, x2, float(dt),
                               "zoh" if method == "auto" else method)
+
+
+def costates(game: SwarmGame, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Each player's PMP costate along a rollout, exact for its piecewise-constant controls.
+
+    ``lam_i(T) = grad_{x_i} g_i(z(T))`` and ``dlam_i/dt = -A(u_i)^T lam_i``, so
+    ``lam_i(t_k) = expm(h_k A(u_{i,k})^T) lam_i(t_{k+1})`` backwards over the grid.
+
+    Returns
+    -------
+    lam1, lam2 : ndarray, shape (..., K+1, M)
+        On ``trajectory.times``.
+    """
+    x1T, x2T = trajectory.final_state
+    l1T, l2T = game.algebra.own_payoff_gradients(x1T, x2T)
+    h = np.diff(trajectory.times)
+    out = []
+    for lT, u in ((l1T, trajectory.u1), (l2T, trajectory.u2)):
+        A = game.graph.generator(u) * h[:, None, None]  # (..., K, M, M)
+        P = expm(np.swapaxes(A, -1, -2))
+        lams = [lT]
+        for k in range(h.size - 1, -1, -1):
+            lams.append(np.einsum("...mn,...n->...m", P[..., k, :, :], lams[-1]))
+        out.append(np.stack(lams[::-1], axis=-2))
+    return out[0], out[1]

@@ -119,3 +119,29 @@ def test_open_loop_schedule_control_lookup(two_region):
     assert u1.shape == (3, 2)
     np.testing.assert_array_equal(u1[0], [1, 0])
     np.testing.assert_array_equal(sched.control(2.5, np.zeros(2), None)[1], [0, 0])
+
+
+def test_costates_are_payoff_sensitivities(four_region, rng):
+    """lam_i(0) = dJ_i/dx_i(0) for the fixed schedule (up to a constant vector)."""
+    sched = _random_schedule(four_region, rng)
+    x1, x2 = (v[0] for v in so.sample_states(4, 1, seed=6))
+    tr = so.simulate(four_region, sched, x1, x2, substeps=3)
+    lam1, lam2 = so.costates(four_region, tr)
+    np.testing.assert_allclose(np.einsum("km,km->k", lam1, tr.x1), lam1[-1] @ tr.x1[-1],
+                               atol=1e-13)
+
+    def final(x, u_rows):
+        for k in range(sched.n_intervals):
+            x = so.propagate(four_region, x, u_rows[k], sched.times[k + 1] - sched.times[k])
+        return x
+
+    h = 1e-6
+    for lam, x0, u_own, other_final, player in ((lam1, x1, sched.u1, tr.x2[-1], 0),
+                                                 (lam2, x2, sched.u2, tr.x1[-1], 1)):
+        fd = []
+        for e in np.eye(4):
+            gp = four_region.payoffs(*((final(x0 + h * e, u_own), other_final)[::1 - 2 * player]))
+            gm = four_region.payoffs(*((final(x0 - h * e, u_own), other_final)[::1 - 2 * player]))
+            fd.append((gp[player] - gm[player]) / (2 * h))
+        fd = np.array(fd)
+        np.testing.assert_allclose(fd - fd.mean(), lam[0] - lam[0].mean(), atol=1e-7)
