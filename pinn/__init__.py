@@ -1,1 +1,38 @@
-"""Physics-informed neural network for the feedback (HJI) Nash values of swarm games."""
+"""pinn: physics-informed networks for the feedback Nash values (HJI) of a swarm game.
+
+Train with :func:`train` (settings in :class:`PINNConfig`, presets via
+:func:`preset`), load a saved model with :func:`load_model` and use it as a
+swarmocp policy (``model.control(t, x1, x2)``). The HJI residual
+(:func:`hji_residual`) is built from the game's single
+:class:`swarmocp.model.GameAlgebra` over :class:`TorchOps`. See ``docs/pinn.md``.
+"""
+
+from .config import PRESETS, PINNConfig, load_config, preset
+from .network import FunctionValue, ValueEval, ValueNetwork
+from .ops import TorchOps, torch_algebra
+from .policy import PINNModel, load_model
+from .residual import HJIResidual, hji_residual, nash_controls
+from .train import Supervision, TrainResult, horizon_schedule, lr_schedule, sample_points, train
+
+__all__ = [
+    "PRESETS",
+    "FunctionValue",
+    "HJIResidual",
+    "PINNConfig",
+    "PINNModel",
+    "Supervision",
+    "TorchOps",
+    "TrainResult",
+    "ValueEval",
+    "ValueNetwork",
+    "hji_residual",
+    "horizon_schedule",
+    "load_config",
+    "load_model",
+    "lr_schedule",
+    "nash_controls",
+    "preset",
+    "sample_points",
+    "torch_algebra",
+    "train",
+]

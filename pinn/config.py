@@ -1,0 +1,215 @@
+"""All PINN settings in one object, with named presets and TOML overrides.
+
+``PINNConfig`` is a frozen, validated dataclass. Presets
+(:func:`preset`): ``"quick"`` — the fastest CPU setting that meets the
+project's two-region accuracy target — and ``"paper"`` — the paper's network
+sizes and schedule (3 x 64 tanh, Adam with step size decaying from 2e-5 to
+1e-6, 10k pretraining + 110k curriculum steps on two regions, 20k + 180k on
+four or more, 5 x 128 from ten regions on). A TOML file overrides any field,
+optionally starting from a preset::
+
+    preset = "quick"      # optional, default "quick"
+    steps = 6000
+    width = 48
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+__all__ = ["PRESETS", "PINNConfig", "load_config", "preset"]
+
+PRESETS = ("quick", "paper")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PINNConfig:
+    """Network, loss, schedule and run settings of one PINN training.
+
+    Attributes
+    ----------
+    width, depth : int
+        Hidden layer size and count of the tanh MLP.
+    terminal : {"exact", "soft"}
+        ``"exact"``: ``V = g + (tau/T) N`` (terminal condition by construction);
+        ``"soft"``: the paper's boundary loss weighted by ``terminal_weight``.
+    share_players : bool
+        One network for both players through ``V_2(x1, x2) = V_1(x2, x1)``.
+    steps : int
+        Adam steps after pretraining.
+    pretrain_steps : int
+        Steps at the terminal time only (``tau = 0``) before the curriculum.
+    curriculum_steps : int
+        Steps over which the sampled time-to-go range grows linearly from 0 to
+        ``T`` (:func:`pinn.train.horizon_schedule`); 0 samples the full range at once.
+    batch_size : int
+        Fresh collocation points per step.
+    terminal_fraction : float
+        Share of each batch placed at ``tau = 0``.
+    lr, lr_final : float
+        Adam step size, decaying exponentially from ``lr`` to ``lr_final``.
+    residual_weight, terminal_weight : float
+        Weights of the mean squared HJI residual and the boundary loss.
+    value_weight, costate_weight : float
+        Weights of the supervised losses (only with a dataset).
+    data_batch : int
+        Supervised samples per step.
+    resample_every : int
+        Residual-based adaptive resampling period in steps (0 = off).
+    resample_pool, resample_keep : int
+        Candidates scored by ``|residual|`` and the hardest kept.
+    resample_fraction : float
+        Share of each batch drawn from the kept hard points.
+    lbfgs_steps, lbfgs_batch : int
+        Optional L-BFGS polish after Adam (0 = off) on a fixed batch.
+    seed : int
+    dtype : {"float32", "float64"}
+    device : {"auto", "cpu", "cuda", ...}
+        ``"auto"``: CUDA when available, else CPU.
+    log_every, checkpoint_every : int
+        CSV log and checkpoint periods (steps).
+    """
+
+    width: int = 64
+    depth: int = 3
+    terminal: str = "exact"
+    share_players: bool = True
+    steps: int = 4000
+    pretrain_steps: int = 0
+    curriculum_steps: int = 0
+    batch_size: int = 256
+    terminal_fraction: float = 0.0
+    lr: float = 3e-3
+    lr_final: float = 1e-4
+    residual_weight: float = 1.0
+    terminal_weight: float = 10.0
+    value_weight: float = 1.0
+    costate_weight: float = 0.1
+    data_batch: int = 256
+    resample_every: int = 0
+    resample_pool: int = 8192
+    resample_keep: int = 1024
+    resample_fraction: float = 0.25
+    lbfgs_steps: int = 0
+    lbfgs_batch: int = 4096
+    seed: int = 0
+    dtype: str = "float32"
+    device: str = "auto"
+    log_every: int = 50
+    checkpoint_every: int = 1000
+
+    def __post_init__(self) -> None:
+        ints_pos = ("width", "depth", "batch_size", "data_batch", "resample_pool",
+                    "resample_keep", "lbfgs_batch", "log_every", "checkpoint_every")
+        ints_nonneg = ("steps", "pretrain_steps", "curriculum_steps", "resample_every",
+                       "lbfgs_steps", "seed")
+        for key in ints_pos + ints_nonneg:
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise ValueError(f"`{key}` must be an integer; got {v!r}")
+            if v < (1 if key in ints_pos else 0):
+                raise ValueError(f"`{key}` must be >= {1 if key in ints_pos else 0}; got {v}")
+        for key in ("lr", "lr_final"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (
+                    math.isfinite(v) and v > 0):
+                raise ValueError(f"`{key}` must be a number > 0; got {v!r}")
+        for key in ("residual_weight", "terminal_weight", "value_weight", "costate_weight"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (
+                    math.isfinite(v) and v >= 0):
+                raise ValueError(f"`{key}` must be a number >= 0; got {v!r}")
+        for key in ("terminal_fraction", "resample_fraction"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v < 1:
+                raise ValueError(f"`{key}` must be in [0, 1); got {v!r}")
+        if self.terminal not in ("exact", "soft"):
+            raise ValueError(f"`terminal` must be 'exact' or 'soft'; got {self.terminal!r}")
+        if self.dtype not in ("float32", "float64"):
+            raise ValueError(f"`dtype` must be 'float32' or 'float64'; got {self.dtype!r}")
+        if not isinstance(self.share_players, bool):
+            raise ValueError(f"`share_players` must be true or false; got {self.share_players!r}")
+        if not isinstance(self.device, str) or not self.device:
+            raise ValueError(f"`device` must be 'auto', 'cpu', 'cuda' or 'cuda:N'; got "
+                             f"{self.device!r}")
+        if self.resample_keep > self.resample_pool:
+            raise ValueError(f"`resample_keep` ({self.resample_keep}) must not exceed "
+                             f"`resample_pool` ({self.resample_pool})")
+
+    @property
+    def total_steps(self) -> int:
+        """Pretraining plus Adam steps (L-BFGS iterations not included)."""
+        return self.pretrain_steps + self.steps
+
+    def replace(self, **changes: Any) -> PINNConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], *, source: str = "<dict>") -> PINNConfig:
+        known = {f.name for f in fields(cls)}
+        extra = set(data) - known
+        if extra:
+            raise ValueError(f"{source}: unknown PINN config key(s) {sorted(extra)}; "
+                             f"known keys: {sorted(known)}")
+        try:
+            return cls(**data)
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from None
+
+
+def preset(name: str, game: Any = None) -> PINNConfig:
+    """A named preset; ``game`` (optional) scales ``"paper"``'s schedule and size by case.
+
+    ``"quick"`` grows with the game too: wider networks beyond four regions.
+    """
+    if name not in PRESETS:
+        raise ValueError(f"unknown PINN preset {name!r}; expected one of {list(PRESETS)}")
+    m = 2 if game is None else int(game.n_vertices)
+    if name == "paper":
+        big = m >= 10
+        return PINNConfig(
+            width=128 if big else 64, depth=5 if big else 3, terminal="soft",
+            share_players=False, pretrain_steps=10_000 if m <= 2 else 20_000,
+            steps=110_000 if m <= 2 else 180_000, curriculum_steps=100_000 if m <= 2 else 160_000,
+            batch_size=65_000 if m <= 2 else 30_000, terminal_fraction=0.15, lr=2e-5,
+            lr_final=1e-6, terminal_weight=1.0, checkpoint_every=5000, log_every=500)
+    if m <= 2:
+        return PINNConfig()
+    if m <= 4:
+        return PINNConfig(width=64, depth=3, steps=8000, batch_size=512)
+    return PINNConfig(width=128, depth=5, steps=8000, batch_size=512)
+
+
+def load_config(spec: str | Path | None, game: Any = None) -> PINNConfig:
+    """A preset name or a TOML file path (with optional ``preset = "..."`` base)."""
+    if spec is None:
+        return preset("quick", game)
+    spec_s = str(spec)
+    if spec_s in PRESETS:
+        return preset(spec_s, game)
+    path = Path(spec_s)
+    if not path.suffix == ".toml":
+        raise ValueError(f"`config` must be a preset ({', '.join(PRESETS)}) or a .toml file; "
+                         f"got {spec_s!r}")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ValueError(f"cannot read config file {spec_s!r}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{spec_s}: malformed TOML: {exc}") from None
+    base_name = data.pop("preset", "quick")
+    base = preset(base_name, game)
+    merged = {**base.to_dict(), **data}
+    return PINNConfig.from_dict(merged, source=spec_s)

@@ -1,0 +1,361 @@
+"""Training: curriculum, fresh samples, Adam, adaptive resampling, L-BFGS polish.
+
+The loss at step ``k`` is
+
+.. math::
+
+    w_r \\, \\overline{|r_{HJI}|^2} + w_g \\, \\overline{|V(z, 0) - g(z)|^2}
+    + w_v \\, \\overline{|V - V^{data}|^2}
+    + w_\\lambda \\, \\overline{|\\nabla V - \\lambda^{data}|^2}
+
+on ``batch_size`` fresh collocation points (uniform on each simplex, time-to-go
+uniform on ``[0, tau_max(k)]``), the boundary term only for ``terminal="soft"``
+and the data terms only with a :class:`Supervision` set. Every schedule — the
+curriculum, the step size — is a pure function of the step number, so a run
+resumed from a checkpoint continues exactly as it would have.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import torch
+
+from .config import PINNConfig
+from .coords import reduce_gradient
+from .network import ValueNetwork
+from .ops import torch_algebra
+from .residual import hji_residual
+
+__all__ = ["Supervision", "TrainResult", "horizon_schedule", "lr_schedule", "resolve_device",
+           "sample_points", "train"]
+
+LOG_COLUMNS = ("step", "phase", "lr", "tau_max", "loss", "residual_1", "residual_2",
+               "terminal", "data_value", "data_costate", "elapsed_s")
+
+
+def resolve_device(device: str | torch.device | None) -> torch.device:
+    """``"auto"``/``None`` -> CUDA if available else CPU; otherwise checked as given."""
+    if device is None or str(device) == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise ValueError(f"`device` must be auto, cpu, cuda or cuda:N; got {device!r}") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"`device` {device!r} requested but CUDA is not available here")
+    return dev
+
+
+def horizon_schedule(step: int, config: PINNConfig, horizon: float) -> float:
+    """Largest sampled time-to-go at ``step``: 0 while pretraining, then linear up to ``T``."""
+    k = step - config.pretrain_steps
+    if k < 0:
+        return 0.0
+    if config.curriculum_steps == 0:
+        return float(horizon)
+    return float(horizon) * min(1.0, (k + 1) / config.curriculum_steps)
+
+
+def lr_schedule(step: int, config: PINNConfig) -> float:
+    """Exponential decay from ``lr`` (step 0) to ``lr_final`` (last step)."""
+    frac = step / max(1, config.total_steps - 1)
+    return config.lr * (config.lr_final / config.lr) ** min(1.0, frac)
+
+
+def sample_points(game: Any, n: int, tau_max: float, generator: torch.Generator, *,
+                  terminal_fraction: float = 0.0, device: torch.device | str = "cpu",
+                  dtype: torch.dtype = torch.float32
+                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``n`` joint states uniform on the simplices and time-to-go uniform on ``[0, tau_max]``.
+
+    Returns ``x1, x2`` ``(n, M)`` and ``tau`` ``(n, 1)``; the first
+    ``round(terminal_fraction n)`` points have ``tau = 0``.
+    """
+    m = game.n_vertices
+    e = -torch.log(torch.rand((2, n, m), generator=generator, device=device,
+                              dtype=dtype).clamp_min(1e-12))
+    x = e / e.sum(-1, keepdim=True)  # Dirichlet(1): normalized exponentials
+    tau = torch.rand((n, 1), generator=generator, device=device, dtype=dtype) * tau_max
+    n0 = round(terminal_fraction * n)
+    if n0:
+        tau[:n0] = 0.0
+    return x[0], x[1], tau
+
+
+class Supervision(NamedTuple):
+    """Supervised targets (e.g. points of certified equilibrium trajectories).
+
+    Attributes
+    ----------
+    x1, x2 : Tensor (N, M)
+    tau : Tensor (N, 1)
+        Time-to-go.
+    value : Tensor (N, 2)
+        ``(V1, V2)`` targets (NaN where unknown).
+    lam1, lam2 : Tensor (N, M)
+        Own costates ``grad_{x1} V_1`` and ``grad_{x2} V_2`` (any representative;
+        compared in reduced coordinates; NaN where unknown).
+    """
+
+    x1: torch.Tensor
+    x2: torch.Tensor
+    tau: torch.Tensor
+    value: torch.Tensor
+    lam1: torch.Tensor
+    lam2: torch.Tensor
+
+    def to(self, device: torch.device, dtype: torch.dtype) -> Supervision:
+        return Supervision(*(t.to(device=device, dtype=dtype) for t in self))
+
+    def __len__(self) -> int:
+        return int(self.x1.shape[0])
+
+
+@dataclass
+class TrainResult:
+    """The trained network and what the run did."""
+
+    network: ValueNetwork
+    config: PINNConfig
+    game: Any
+    steps: int
+    wall_time_s: float
+    history: list[dict[str, Any]] = field(default_factory=list)
+    lbfgs_loss: float | None = None
+    device: str = "cpu"
+
+    def model(self) -> Any:
+        from .policy import PINNModel
+
+        return PINNModel(self.network, self.game, self.config)
+
+
+def _masked_mse(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    mask = torch.isfinite(b)
+    if not bool(mask.any()):
+        return a.new_zeros(())
+    return ((a - torch.nan_to_num(b)) ** 2)[mask].mean()
+
+
+def _loss_terms(net: ValueNetwork, game: Any, cfg: PINNConfig, x1: torch.Tensor,
+                x2: torch.Tensor, tau: torch.Tensor, data: Supervision | None,
+                data_idx: torch.Tensor | None) -> dict[str, torch.Tensor]:
+    res = hji_residual(net, game, x1, x2, tau)
+    r2 = (res.residual ** 2).mean(0)
+    terms = {"residual_1": r2[0], "residual_2": r2[1]}
+    loss = cfg.residual_weight * r2.sum()
+    zero = r2.new_zeros(())
+    terms["terminal"] = zero
+    if cfg.terminal == "soft" and cfg.terminal_weight > 0:
+        alg = torch_algebra(game, x1.device, x1.dtype)
+        g = torch.cat(alg.payoffs(x1, x2), dim=-1)
+        at0 = (tau[:, 0] == 0)
+        if bool(at0.any()):
+            v0 = res.eval.value[at0]
+        else:  # ensure the boundary is always seen
+            v0 = net(x1, x2, torch.zeros_like(tau))
+            at0 = torch.ones_like(at0)
+        terms["terminal"] = ((v0 - g[at0]) ** 2).mean()
+        loss = loss + cfg.terminal_weight * terms["terminal"]
+    terms["data_value"] = zero
+    terms["data_costate"] = zero
+    if data is not None and data_idx is not None:
+        d = Supervision(*(t[data_idx] for t in data))
+        ev = net.evaluate(d.x1, d.x2, d.tau)
+        terms["data_value"] = _masked_mse(ev.value, d.value)
+        own = torch.stack([reduce_gradient(ev.lam1[:, 0]), reduce_gradient(ev.lam2[:, 1])], 1)
+        target = torch.stack([reduce_gradient(d.lam1), reduce_gradient(d.lam2)], 1)
+        terms["data_costate"] = _masked_mse(own, target)
+        loss = loss + cfg.value_weight * terms["data_value"] + (
+            cfg.costate_weight * terms["data_costate"])
+    terms["loss"] = loss
+    return terms
+
+
+def _hard_points(net: ValueNetwork, game: Any, cfg: PINNConfig, tau_max: float,
+                 gen: torch.Generator, device: torch.device, dtype: torch.dtype
+                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The ``resample_keep`` points of a fresh pool with the largest ``|residual|``."""
+    x1, x2, tau = sample_points(game, cfg.resample_pool, tau_max, gen, device=device, dtype=dtype)
+    with torch.no_grad():  # input gradients are explicit, no autograd needed
+        r = hji_residual(net, game, x1, x2, tau).residual.abs().sum(-1)
+    idx = torch.topk(r, cfg.resample_keep).indices
+    return x1[idx], x2[idx], tau[idx]
+
+
+def _save_checkpoint(path: Path, state: dict[str, Any]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
+def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
+          checkpoint: str | Path | None = None, resume: bool = False,
+          log_csv: str | Path | None = None, progress: bool | None = None,
+          device: str | torch.device | None = None) -> TrainResult:
+    """Train a :class:`~pinn.network.ValueNetwork` for ``game``.
+
+    Parameters
+    ----------
+    game : SwarmGame
+    config : PINNConfig
+    data : Supervision, optional
+        Enables the supervised/hybrid loss terms.
+    checkpoint : path, optional
+        Written every ``config.checkpoint_every`` steps, at the end and on
+        interruption (Ctrl-C); with ``resume=True`` training continues from it.
+    log_csv : path, optional
+        Every ``config.log_every`` steps one row of :data:`LOG_COLUMNS`.
+    progress : bool, optional
+        tqdm bar on stderr; default: only when stderr is a terminal.
+    device : str, optional
+        Overrides ``config.device``.
+    """
+    from tqdm.auto import tqdm
+
+    cfg = config
+    dev = resolve_device(device if device is not None else cfg.device)
+    dtype = torch.float64 if cfg.dtype == "float64" else torch.float32
+    torch.manual_seed(cfg.seed)
+    gen = torch.Generator(device=dev).manual_seed(cfg.seed)
+    net = ValueNetwork(game, width=cfg.width, depth=cfg.depth, terminal=cfg.terminal,
+                       share_players=cfg.share_players).to(device=dev, dtype=dtype)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    if data is not None:
+        data = data.to(dev, dtype)
+        if len(data) == 0:
+            data = None
+    start, elapsed, history = 0, 0.0, []
+    hard: tuple[torch.Tensor, ...] | None = None
+    ckpt = Path(checkpoint) if checkpoint is not None else None
+    if resume:
+        if ckpt is None or not ckpt.exists():
+            raise ValueError(f"`resume` needs an existing checkpoint; got {checkpoint!r}")
+        state = torch.load(ckpt, map_location=dev, weights_only=True)
+        if state.get("config_json") != cfg.to_json() or state.get("game_toml") != game.to_toml():
+            raise ValueError(f"checkpoint {str(ckpt)!r} belongs to another game or config")
+        net.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        gen.set_state(state["rng"].cpu())
+        start, elapsed = int(state["step"]), float(state["elapsed_s"])
+        if state.get("hard") is not None:
+            hard = tuple(state["hard"])
+
+    def snapshot(step: int, wall: float) -> dict[str, Any]:
+        return {"model": net.state_dict(), "optimizer": opt.state_dict(), "step": step,
+                "rng": gen.get_state(), "elapsed_s": wall, "config_json": cfg.to_json(),
+                "game_toml": game.to_toml(), "hard": list(hard) if hard is not None else None}
+
+    log_f = None
+    writer = None
+    if log_csv is not None:
+        log_path = Path(log_csv)
+        new = not (resume and log_path.exists())
+        log_f = log_path.open("w" if new else "a", newline="", encoding="utf-8")
+        writer = csv.DictWriter(log_f, fieldnames=LOG_COLUMNS)
+        if new:
+            writer.writeheader()
+    if progress is None:
+        progress = sys.stderr.isatty()
+    bar = tqdm(total=cfg.total_steps, initial=start, disable=not progress, desc="pinn",
+               file=sys.stderr, dynamic_ncols=True)
+    t0 = time.perf_counter() - elapsed
+    step = start
+    T = game.horizon
+    try:
+        for step in range(start, cfg.total_steps):
+            tau_max = horizon_schedule(step, cfg, T)
+            lr = lr_schedule(step, cfg)
+            for group in opt.param_groups:
+                group["lr"] = lr
+            pre = step < cfg.pretrain_steps
+            if (cfg.resample_every and not pre and tau_max > 0
+                    and (step - cfg.pretrain_steps) % cfg.resample_every == 0):
+                hard = _hard_points(net, game, cfg, tau_max, gen, dev, dtype)
+            n_hard = round(cfg.resample_fraction * cfg.batch_size) if (
+                hard is not None and not pre and cfg.resample_every) else 0
+            x1, x2, tau = sample_points(game, cfg.batch_size - n_hard, tau_max, gen,
+                                        terminal_fraction=cfg.terminal_fraction,
+                                        device=dev, dtype=dtype)
+            if n_hard:
+                pick = torch.randint(0, hard[0].shape[0], (n_hard,), generator=gen, device=dev)
+                x1 = torch.cat([x1, hard[0][pick]])
+                x2 = torch.cat([x2, hard[1][pick]])
+                tau = torch.cat([tau, hard[2][pick]])
+            idx = None
+            if data is not None:
+                idx = torch.randint(0, len(data), (min(cfg.data_batch, len(data)),),
+                                    generator=gen, device=dev)
+            terms = _loss_terms(net, game, cfg, x1, x2, tau, data, idx)
+            opt.zero_grad(set_to_none=True)
+            terms["loss"].backward()
+            opt.step()
+            done = step + 1
+            if done % cfg.log_every == 0 or done == cfg.total_steps:
+                row = {"step": done, "phase": "pretrain" if pre else "adam", "lr": lr,
+                       "tau_max": tau_max, "elapsed_s": time.perf_counter() - t0,
+                       **{k: float(v.detach()) for k, v in terms.items()}}
+                history.append(row)
+                if writer is not None:
+                    writer.writerow(row)
+                    log_f.flush()
+                bar.set_postfix(loss=f"{row['loss']:.2e}", tau=f"{tau_max:.2f}")
+            bar.update(1)
+            if ckpt is not None and done % cfg.checkpoint_every == 0:
+                _save_checkpoint(ckpt, snapshot(done, time.perf_counter() - t0))
+        step = cfg.total_steps
+    except KeyboardInterrupt:
+        if ckpt is not None:
+            _save_checkpoint(ckpt, snapshot(step, time.perf_counter() - t0))
+        raise
+    finally:
+        bar.close()
+    lbfgs_loss = None
+    if cfg.lbfgs_steps > 0:
+        lbfgs_loss = _lbfgs_polish(net, game, cfg, gen, dev, dtype, data)
+        row = {"step": cfg.total_steps, "phase": "lbfgs", "lr": 1.0, "tau_max": T,
+               "elapsed_s": time.perf_counter() - t0, "loss": lbfgs_loss}
+        history.append(row)
+        if writer is not None:
+            writer.writerow(row)
+    wall = time.perf_counter() - t0
+    if ckpt is not None:
+        _save_checkpoint(ckpt, snapshot(cfg.total_steps, wall))
+    if log_f is not None:
+        log_f.close()
+    return TrainResult(network=net, config=cfg, game=game, steps=cfg.total_steps,
+                       wall_time_s=wall, history=history, lbfgs_loss=lbfgs_loss,
+                       device=str(dev))
+
+
+def _lbfgs_polish(net: ValueNetwork, game: Any, cfg: PINNConfig, gen: torch.Generator,
+                  dev: torch.device, dtype: torch.dtype, data: Supervision | None) -> float:
+    """L-BFGS with strong-Wolfe line search on one fixed full-horizon batch."""
+    x1, x2, tau = sample_points(game, cfg.lbfgs_batch, game.horizon, gen,
+                                terminal_fraction=cfg.terminal_fraction, device=dev, dtype=dtype)
+    idx = None
+    if data is not None:
+        idx = torch.randint(0, len(data), (min(cfg.lbfgs_batch, len(data)),), generator=gen,
+                            device=dev)
+    opt = torch.optim.LBFGS(net.parameters(), lr=1.0, max_iter=cfg.lbfgs_steps,
+                            history_size=50, line_search_fn="strong_wolfe",
+                            tolerance_grad=1e-12, tolerance_change=1e-14)
+    state = {"loss": math.nan}
+
+    def closure() -> torch.Tensor:
+        opt.zero_grad(set_to_none=True)
+        loss = _loss_terms(net, game, cfg, x1, x2, tau, data, idx)["loss"]
+        loss.backward()
+        state["loss"] = float(loss.detach())
+        return loss
+
+    opt.step(closure)
+    return state["loss"]
