@@ -8,6 +8,7 @@ its CasADi symbolic layer (:func:`symbolic`), policies and exact simulation
 
 from importlib.metadata import PackageNotFoundError, version
 
+from .bestresponse import BestResponse, NashGap, best_response, nash_gap
 from .cases import CASES, get_case, load_game
 from .game import SwarmGame
 from .graph import Graph
@@ -24,9 +25,11 @@ except PackageNotFoundError:  # running from a source tree without installation
 
 __all__ = [
     "CASES",
+    "BestResponse",
     "FeedbackPolicy",
     "GameAlgebra",
     "Graph",
+    "NashGap",
     "NumpyOps",
     "OpenLoopSchedule",
     "Policy",
@@ -34,9 +37,11 @@ __all__ = [
     "SymbolicModel",
     "Trajectory",
     "__version__",
+    "best_response",
     "costates",
     "get_case",
     "load_game",
+    "nash_gap",
     "propagate",
     "sample_states",
     "simulate",

@@ -1,0 +1,413 @@
+"""Best responses and the Nash gap of open-loop strategy pairs (DESIGN.md §1).
+
+The players couple only through the terminal state, so player ``i``'s best
+response to any opponent control depends on the opponent's final density
+``y = x_{-i}(T)`` alone:
+
+.. math::
+
+    BR_i(y) = \\max_{u_i(\\cdot)} \\; \\phi(x_i(T)), \\qquad
+    \\phi(x) = \\sum_j w_j\\, S_a(x - y_j),
+
+a single-player terminal-payoff optimal control problem with bilinear
+dynamics (a mixture of opponent final states ``y_j`` with weights ``w_j``
+gives the expected payoff against a mixed strategy).
+
+It is solved by direct multiple shooting with exact transitions: controls
+piecewise constant on a grid (a uniform grid of ``n_intervals`` merged with
+the start's own boundaries, so every start is representable), states
+propagated by matrix exponentials, the exact gradient
+``d phi / d u_{k,e} = int_{t_k}^{t_{k+1}} sigma_e dt`` (adjoint sweep, the
+integral by 3-point Gauss-Legendre on the exact flows), maximized by L-BFGS-B
+from several starts. Each local solution is then *polished*: the exact
+bang-bang sweep for its own terminal payoff gradient
+(:func:`swarmocp.sweep.extremal_control`) refines the switching times off the
+grid, and is kept whenever it is better.
+
+What the gap means. ``BR_i`` is the best payoff *found*: every value is the
+exact payoff of an admissible piecewise-constant control, so ``BR_i`` is a
+lower bound on the true supremum, and the Nash gap ``max_i (BR_i - J_i)`` is a
+lower bound on the true exploitability. It is exact when a global maximizer
+lies in the basin of one of the starts (the starts are the candidate itself,
+the bang-bang extremal for the candidate's payoff gradient, and the extremals
+concentrating mass on each vertex).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize
+
+from .game import SwarmGame
+from .policy import OpenLoopSchedule
+from .simulate import simulate
+from .sweep import (
+    compress,
+    expm_batch,
+    extremal_control,
+    flows,
+    forward,
+    merge_times,
+    resample,
+)
+
+__all__ = ["BestResponse", "NashGap", "best_response", "nash_gap", "response_objective"]
+
+_GL_NODES = np.array([0.5 - np.sqrt(0.15), 0.5, 0.5 + np.sqrt(0.15)])
+_GL_WEIGHTS = np.array([5.0, 8.0, 5.0]) / 18.0
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class BestResponse:
+    """Player ``player``'s best response found against fixed opponent final state(s).
+
+    Attributes
+    ----------
+    player : int
+        1 or 2.
+    payoff : float
+        Exact payoff of ``controls`` (expected payoff against a mixture).
+    times : ndarray, shape (K+1,)
+    controls : ndarray, shape (K, E)
+        The best response, piecewise constant on ``times``.
+    final_state : ndarray, shape (M,)
+    start_values : list of float
+        Payoff of each start before optimization (the first is the candidate if given).
+    local_values : list of float
+        Payoff after local optimization and polishing, per optimized start.
+    """
+
+    player: int
+    payoff: float
+    times: np.ndarray
+    controls: np.ndarray
+    final_state: np.ndarray
+    start_values: list[float] = field(default_factory=list)
+    local_values: list[float] = field(default_factory=list)
+
+    @property
+    def n_starts(self) -> int:
+        return len(self.local_values)
+
+    @property
+    def schedule(self) -> OpenLoopSchedule:
+        """The best response as an :class:`OpenLoopSchedule`.
+
+        Only the player's own slot (``u1`` for player 1) is meaningful; the
+        other slot repeats the same controls so the object is valid.
+        """
+        return OpenLoopSchedule(times=self.times, u1=self.controls, u2=self.controls)
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class NashGap:
+    """Nash gap (exploitability) of a strategy pair.
+
+    Attributes
+    ----------
+    gap : float
+        ``max_i (BR_i - J_i)`` (>= 0 up to rounding; a lower bound on the true
+        exploitability, see :mod:`swarmocp.bestresponse`).
+    payoffs : ndarray, shape (2,)
+        ``(J1, J2)`` of the pair, from the exact simulator.
+    best_responses : ndarray, shape (2,)
+        ``(BR1, BR2)``.
+    gains : ndarray, shape (2,)
+        ``BR_i - J_i``.
+    responses : tuple of BestResponse
+    deviations : tuple of OpenLoopSchedule
+        ``deviations[i]``: the pair with player ``i+1`` switched to its best
+        response (re-simulates to ``best_responses[i]``).
+    """
+
+    gap: float
+    payoffs: np.ndarray
+    best_responses: np.ndarray
+    gains: np.ndarray
+    responses: tuple[BestResponse, BestResponse]
+    deviations: tuple[OpenLoopSchedule, OpenLoopSchedule]
+
+
+# --------------------------------------------------------------------------- objective
+def _opponents(game: SwarmGame, y: np.ndarray, weights: np.ndarray | None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    Y = np.atleast_2d(np.asarray(y, dtype=float))
+    if Y.ndim != 2 or Y.shape[1] != game.n_vertices:
+        raise ValueError(f"`opponent_final_state` must have shape (M,) or (n, M) with M = "
+                         f"{game.n_vertices}; got shape {np.shape(y)}")
+    if not np.all(np.isfinite(Y)):
+        raise ValueError("`opponent_final_state` must be finite")
+    if weights is None:
+        w = np.full(Y.shape[0], 1.0 / Y.shape[0])
+    else:
+        w = np.asarray(weights, dtype=float).ravel()
+        if w.shape != (Y.shape[0],) or np.any(w < 0) or not np.isclose(w.sum(), 1.0):
+            raise ValueError(f"`weights` must be {Y.shape[0]} non-negative numbers summing to "
+                             f"1; got {weights!r}")
+    return Y, w
+
+
+def response_objective(game: SwarmGame, x: np.ndarray, Y: np.ndarray, w: np.ndarray
+                       ) -> tuple[float, np.ndarray]:
+    """``phi(x) = sum_j w_j S_a(x - y_j)`` and its gradient (the terminal costate)."""
+    alg = game.algebra
+    W = x[None, :] - Y
+    val = float(w @ alg.boltzmann(W)[:, 0])
+    grad = w @ alg.boltzmann_grad(W)
+    return val, grad
+
+
+def _negated(prob: _GridProblem) -> Any:
+    def f(z: np.ndarray) -> tuple[float, np.ndarray]:
+        v, gr = prob.evaluate(z)
+        return -v, -gr
+    return f
+
+
+class _GridProblem:
+    """``max phi(x(T))`` over piecewise-constant controls on a fixed grid, exact gradients."""
+
+    def __init__(self, game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray,
+                 times: np.ndarray):
+        self.game = game
+        self.x0 = x0
+        self.Y, self.w = Y, w
+        self.times = times
+        self.h = np.diff(times)
+        self.K, self.E = self.h.size, game.n_edges
+        g = game.graph
+        self.S_T = g.source_matrix.T
+        self.D = g.incidence
+        self.Bs = g.control_matrices
+        self.n_eval = 0
+
+    def evaluate(self, uflat: np.ndarray) -> tuple[float, np.ndarray]:
+        self.n_eval += 1
+        K, E = self.K, self.E
+        u = uflat.reshape(K, E)
+        A = self.game.graph.generator(u) * self.h[:, None, None]  # (K, M, M)
+        fr = np.concatenate([_GL_NODES, [0.5]])
+        Ex = expm_batch(fr[:, None, None, None] * A[None])  # (4, K, M, M); [1] and [3] = half
+        half = Ex[3]
+        P = half @ half
+        xs = forward(P, self.x0)
+        val, lam_T = response_objective(self.game, xs[-1], self.Y, self.w)
+        lams = [lam_T]
+        for k in range(K - 1, -1, -1):
+            lams.append(P[k].T @ lams[-1])
+        lam = np.stack(lams[::-1])  # (K+1, M)
+        # sigma at the Gauss nodes: xi_j = expm(tau_j A_k) x_k,
+        # mu_j = expm((1 - tau_j) A_k)^T lam_{k+1}
+        xi = np.einsum("jkmn,kn->jkm", Ex[:3], xs[:-1])
+        mu = np.einsum("jknm,kn->jkm", Ex[2::-1], lam[1:])
+        sig = (xi @ self.S_T) * (mu @ self.D)  # (3, K, E)
+        grad = np.tensordot(_GL_WEIGHTS, sig, axes=1) * self.h[:, None]
+        return val, grad.ravel()
+
+    def value(self, u: np.ndarray) -> tuple[float, np.ndarray]:
+        P = flows(self.game, self.times, u)
+        xT = forward(P, self.x0)[-1]
+        return response_objective(self.game, xT, self.Y, self.w)[0], xT
+
+
+def _value(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, times: np.ndarray,
+           u: np.ndarray) -> tuple[float, np.ndarray]:
+    xT = forward(flows(game, times, u), x0)[-1]
+    return response_objective(game, xT, Y, w)[0], xT
+
+
+def _polish(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, times: np.ndarray,
+            u: np.ndarray, val: float, xT: np.ndarray, n_polish: int
+            ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """Replace ``u`` by the exact bang-bang extremal of its own payoff gradient if better."""
+    for _ in range(n_polish):
+        c = response_objective(game, xT, Y, w)[1]
+        t2, u2 = extremal_control(game, c)
+        v2, x2 = _value(game, x0, Y, w, t2, u2)
+        if v2 > val + 1e-15:
+            times, u, val, xT = t2, u2, v2, x2
+        else:
+            break
+    return val, times, u, xT
+
+
+def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
+                  opponent_final_state: np.ndarray, *, weights: np.ndarray | None = None,
+                  starts: list[tuple[np.ndarray, np.ndarray]] | None = None,
+                  n_intervals: int = 24, n_local: int = 3, n_random: int = 0,
+                  max_iter: int = 60, n_polish: int = 4, seed: int = 0) -> BestResponse:
+    """Player ``player``'s best response to the opponent's final density (or a mixture of them).
+
+    Parameters
+    ----------
+    game : SwarmGame
+    player : {1, 2}
+        Only used to label the result: both players' payoffs are ``S_a(own - other)``.
+    x_own_0 : ndarray, shape (M,)
+        The player's initial density.
+    opponent_final_state : ndarray, shape (M,) or (n, M)
+        The opponent's final density; ``n`` rows with ``weights`` for a mixture.
+    weights : ndarray, shape (n,), optional
+        Probabilities of the rows of ``opponent_final_state`` (default uniform).
+    starts : list of (times, u), optional
+        Extra starting controls (e.g. the candidate's own), ``times`` (K+1,), ``u`` (K, E).
+    n_intervals : int
+        Uniform grid intervals of the direct method (merged with each start's own grid).
+    n_local : int
+        Number of best starts optimized by L-BFGS-B (at least 3 for certification).
+    n_random : int
+        Additional starts: extremals of random terminal costates (seeded by ``seed``).
+    max_iter : int
+        L-BFGS-B iterations per start.
+    n_polish : int
+        Rounds of exact bang-bang polishing after each local solve.
+
+    Returns
+    -------
+    BestResponse
+        Never raises for numerical trouble; the candidate itself is the fallback.
+    """
+    if player not in (1, 2):
+        raise ValueError(f"`player` must be 1 or 2; got {player!r}")
+    x0 = game.validate_state(x_own_0, "x_own_0")
+    if x0.ndim != 1:
+        raise ValueError(f"`x_own_0` must be one density of shape (M,); got shape {x0.shape}")
+    Y, w = _opponents(game, opponent_final_state, weights)
+    if isinstance(n_intervals, bool) or not isinstance(n_intervals, int) or n_intervals < 1:
+        raise ValueError(f"`n_intervals` must be a positive integer; got {n_intervals!r}")
+    if isinstance(n_local, bool) or not isinstance(n_local, int) or n_local < 1:
+        raise ValueError(f"`n_local` must be a positive integer; got {n_local!r}")
+    T = game.horizon
+    g = game.graph
+    M = game.n_vertices
+    # ---- starts: (times, u)
+    cands: list[tuple[np.ndarray, np.ndarray]] = []
+    for t_s, u_s in starts or []:
+        t_s = np.asarray(t_s, dtype=float)
+        u_s = np.clip(np.asarray(u_s, dtype=float), g.u_min_array, g.u_max_array)
+        cands.append((t_s, u_s))
+    n_given = len(cands)
+    grads = []
+    for t_s, u_s in cands:
+        grads.append(response_objective(game, _value(game, x0, Y, w, t_s, u_s)[1], Y, w)[1])
+    grads.append(response_objective(game, x0, Y, w)[1])
+    for c in grads:
+        cands.append(extremal_control(game, c))
+    for j in range(M):
+        cands.append(extremal_control(game, np.eye(M)[j]))
+    rng = np.random.default_rng(seed)
+    for _ in range(n_random):
+        cands.append(extremal_control(game, rng.normal(size=M)))
+    vals = []
+    for t_s, u_s in cands:
+        vals.append(_value(game, x0, Y, w, t_s, u_s)[0])
+    vals_arr = np.array(vals)
+    # the given starts are always optimized; then the best of the others (distinct values)
+    order = list(range(n_given))
+    for k in np.argsort(-vals_arr, kind="stable"):
+        if len(order) >= max(n_local, n_given):
+            break
+        if k in order or any(abs(vals_arr[k] - vals_arr[j]) < 1e-12 for j in order):
+            continue
+        order.append(int(k))
+    for k in np.argsort(-vals_arr, kind="stable"):  # fill up if values coincide
+        if len(order) >= max(n_local, n_given):
+            break
+        if k not in order:
+            order.append(int(k))
+    uniform = np.linspace(0.0, T, n_intervals + 1)
+    best: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+    local_values = []
+    for k in order:
+        t_s, u_s = cands[k]
+        grid = merge_times(uniform, t_s)
+        prob = _GridProblem(game, x0, Y, w, grid)
+        u_init = resample(t_s, u_s, grid)
+        lb = np.tile(g.u_min_array, prob.K)
+        ub = np.tile(g.u_max_array, prob.K)
+        try:
+            res = minimize(_negated(prob), u_init.ravel(),
+                           jac=True, method="L-BFGS-B", bounds=list(zip(lb, ub, strict=True)),
+                           options={"maxiter": max_iter, "ftol": 1e-15, "gtol": 1e-11})
+            u_opt = np.clip(res.x.reshape(prob.K, prob.E), g.u_min_array, g.u_max_array)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+            u_opt = u_init
+        v_opt, x_opt = _value(game, x0, Y, w, grid, u_opt)
+        v_init, x_init = _value(game, x0, Y, w, grid, u_init)
+        if not np.isfinite(v_opt) or v_init > v_opt:
+            u_opt, v_opt, x_opt = u_init, v_init, x_init
+        cand = _polish(game, x0, Y, w, grid, u_opt, v_opt, x_opt, n_polish)
+        local_values.append(cand[0])
+        if best is None or cand[0] > best[0]:
+            best = cand
+    assert best is not None
+    val, times, u, xT = best
+    times, u = compress(times, u)
+    return BestResponse(player=player, payoff=float(val), times=times, controls=u,
+                        final_state=xT, start_values=[float(v) for v in vals],
+                        local_values=[float(v) for v in local_values])
+
+
+# --------------------------------------------------------------------------- Nash gap
+def _as_schedule(schedule: Any) -> OpenLoopSchedule:
+    if isinstance(schedule, OpenLoopSchedule):
+        return schedule
+    if hasattr(schedule, "schedule") and callable(schedule.schedule):
+        return schedule.schedule()  # a Trajectory
+    raise TypeError(f"`schedule` must be an OpenLoopSchedule (e.g. trajectory.schedule()); got "
+                    f"{type(schedule).__name__}")
+
+
+def deviation(schedule: OpenLoopSchedule, player: int, times: np.ndarray, u: np.ndarray
+              ) -> OpenLoopSchedule:
+    """The pair ``schedule`` with player ``player``'s controls replaced by ``(times, u)``."""
+    grid = merge_times(schedule.times, times)
+    u1 = resample(schedule.times, schedule.u1, grid)
+    u2 = resample(schedule.times, schedule.u2, grid)
+    new = resample(times, u, grid)
+    return OpenLoopSchedule(times=grid, u1=new if player == 1 else u1,
+                            u2=new if player == 2 else u2)
+
+
+def nash_gap(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, schedule: OpenLoopSchedule,
+             **options: Any) -> NashGap:
+    """Nash gap ``max_i (BR_i - J_i)`` of an open-loop strategy pair.
+
+    Parameters
+    ----------
+    game : SwarmGame
+    x1_0, x2_0 : ndarray, shape (M,)
+        Initial densities.
+    schedule : OpenLoopSchedule
+        Both players' controls (for a closed-loop rollout pass ``trajectory.schedule()``:
+        the realized controls, judged as open-loop strategies).
+    **options
+        Passed to :func:`best_response` (``n_intervals``, ``n_local``, ``n_random``,
+        ``max_iter``, ``n_polish``, ``seed``).
+
+    Returns
+    -------
+    NashGap
+    """
+    sched = _as_schedule(schedule)
+    x1 = game.validate_state(x1_0, "x1_0")
+    x2 = game.validate_state(x2_0, "x2_0")
+    if x1.ndim != 1 or x2.ndim != 1:
+        raise ValueError("`x1_0` and `x2_0` must be single densities of shape (M,)")
+    if sched.u1.shape[1] != game.n_edges:
+        raise ValueError(f"`schedule` must have {game.n_edges} controls per interval (one per "
+                         f"edge); got {sched.u1.shape[1]}")
+    traj = simulate(game, sched, x1, x2)
+    J = np.asarray(traj.payoffs, dtype=float)
+    y1, y2 = traj.final_state
+    r1 = best_response(game, 1, x1, y2, starts=[(sched.times, sched.u1)], **options)
+    r2 = best_response(game, 2, x2, y1, starts=[(sched.times, sched.u2)], **options)
+    br = np.array([r1.payoff, r2.payoff])
+    gains = br - J
+    return NashGap(gap=float(np.max(gains)), payoffs=J, best_responses=br, gains=gains,
+                   responses=(r1, r2),
+                   deviations=(deviation(sched, 1, r1.times, r1.controls),
+                               deviation(sched, 2, r2.times, r2.controls)))

@@ -1,0 +1,227 @@
+"""Exact piecewise-constant flows and the exact bang-bang costate sweep (DESIGN.md §1).
+
+For a fixed control the dynamics are linear, ``dx/dt = A(u) x``, and the
+costates obey ``dlam/dt = -A(u)^T lam``. On a piecewise-constant schedule both
+integrate exactly with matrix exponentials (:func:`flows`, :func:`forward`,
+:func:`backward`).
+
+The key structural fact used by the best response and the shooting solver:
+with the bang-bang law ``u_e = u_max`` if ``lam_t > lam_s`` else ``u_min``
+(the sign of ``sigma_e = x_s (lam_t - lam_s)`` does not depend on ``x_s >
+0``), the costate equation no longer involves the state. Given a terminal
+costate ``c``, :func:`extremal_control` integrates it backward *exactly*,
+locating every switching time by root finding on the exact flow. The result
+is the control that maximizes the linear terminal payoff ``c . x(T)`` over all
+admissible controls, from every initial density at once (it is the dynamic
+programming solution of the controlled Markov chain whose generator is
+``A(u)``). This is the "linear maximization oracle" over a player's
+reachable set.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .game import SwarmGame
+
+__all__ = [
+    "backward",
+    "compress",
+    "expm_batch",
+    "extremal_control",
+    "flows",
+    "forward",
+    "merge_times",
+    "resample",
+    "switching_times",
+]
+
+_TAYLOR_ORDER = 12
+
+
+def expm_batch(A: np.ndarray) -> np.ndarray:
+    """Matrix exponential of a batch ``(..., M, M)`` by scaling and squaring a Taylor series.
+
+    Scaled to 1-norm <= 1/4 and summed to order 12, so the truncation error is
+    below 1e-17 relative; generators of this game are small and dense, where
+    this is faster than :func:`scipy.linalg.expm` and as accurate.
+    """
+    A = np.asarray(A, dtype=float)
+    M = A.shape[-1]
+    if A.size == 0:
+        return np.broadcast_to(np.eye(M), A.shape).copy()
+    nrm = float(np.abs(A).sum(axis=-2).max())
+    s = int(np.ceil(np.log2(nrm / 0.25))) if nrm > 0.25 else 0
+    X = A / (2.0 ** s)
+    eye = np.eye(M)
+    out = eye + X / _TAYLOR_ORDER
+    for k in range(_TAYLOR_ORDER - 1, 0, -1):
+        out = eye + (X @ out) / k
+    for _ in range(s):
+        out = out @ out
+    return out
+
+
+def flows(game: SwarmGame, times: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Transition matrices ``P_k = expm((t_{k+1} - t_k) A(u_k))``, shape ``(K, M, M)``."""
+    h = np.diff(np.asarray(times, dtype=float))
+    return expm_batch(game.graph.generator(u) * h[:, None, None])
+
+
+def forward(P: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """States on the grid, ``x_{k+1} = P_k x_k``, shape ``(K+1, M)``."""
+    xs = [np.asarray(x0, dtype=float)]
+    for Pk in P:
+        xs.append(Pk @ xs[-1])
+    return np.stack(xs)
+
+
+def backward(P: np.ndarray, lam_T: np.ndarray) -> np.ndarray:
+    """Costates on the grid, ``lam_k = P_k^T lam_{k+1}``, shape ``(K+1, M)``."""
+    lams = [np.asarray(lam_T, dtype=float)]
+    for Pk in P[::-1]:
+        lams.append(Pk.T @ lams[-1])
+    return np.stack(lams[::-1])
+
+
+def merge_times(*grids: np.ndarray, tol: float = 1e-12) -> np.ndarray:
+    """Union of interval boundaries (boundaries closer than ``tol`` are merged)."""
+    t = np.unique(np.concatenate([np.asarray(g, dtype=float) for g in grids]))
+    keep = np.concatenate([[True], np.diff(t) > tol])
+    t = t[keep]
+    t[-1] = max(float(g[-1]) for g in grids)
+    return t
+
+
+def resample(times: np.ndarray, u: np.ndarray, new_times: np.ndarray) -> np.ndarray:
+    """Piecewise-constant controls ``u`` (K, E) on ``times`` re-expressed on a finer grid."""
+    mids = 0.5 * (new_times[:-1] + new_times[1:])
+    k = np.clip(np.searchsorted(times, mids, side="right") - 1, 0, len(times) - 2)
+    return np.asarray(u, dtype=float)[k]
+
+
+def switching_times(times: np.ndarray, u: np.ndarray, tol: float = 1e-12) -> list[np.ndarray]:
+    """Per edge, the interior boundaries where the control changes value."""
+    u = np.asarray(u, dtype=float)
+    change = np.abs(np.diff(u, axis=0)) > tol  # (K-1, E)
+    return [np.asarray(times[1:-1][change[:, e]], dtype=float) for e in range(u.shape[1])]
+
+
+def compress(times: np.ndarray, u: np.ndarray, tol: float = 1e-14) -> tuple[np.ndarray, np.ndarray]:
+    """Merge neighbouring intervals with equal controls."""
+    keep = [0]
+    for k in range(1, u.shape[0]):
+        if np.max(np.abs(u[k] - u[keep[-1]])) > tol:
+            keep.append(k)
+    new_t = np.concatenate([times[keep], times[-1:]])
+    return new_t, u[keep]
+
+
+def extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
+                     max_switches: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The bang-bang control maximizing ``c . x(T)``, with exact switching times.
+
+    Integrates ``dlam/dt = -A(u(lam))^T lam``, ``lam(T) = c``, backward with
+    the hard law ``u_e = u_max_e`` if ``lam_t(e) > lam_s(e)`` else ``u_min_e``
+    (ties take ``u_min``). Steps of ``T / n_steps`` detect sign changes of
+    ``lam_t - lam_s``; each switching time is then located by Brent's method on
+    the exact flow (to ~1e-14). Two switches of one edge within a single step
+    would be missed; the control returned is admissible regardless, and callers
+    evaluate it exactly.
+
+    Parameters
+    ----------
+    game : SwarmGame
+    c : ndarray, shape (M,)
+        Terminal costate (payoff gradient).
+
+    Returns
+    -------
+    times : ndarray, shape (K+1,)
+    u : ndarray, shape (K, E)
+        Piecewise-constant bang-bang control, one row per arc.
+    """
+    g = game.graph
+    T = game.horizon
+    D = g.incidence
+    lo, hi = g.u_min_array, g.u_max_array
+    active = hi > lo
+    lam = np.asarray(c, dtype=float).copy()
+    scale = max(float(np.max(np.abs(lam @ D))), 1e-300)
+    tie = 1e-13 * scale
+    delta = T / n_steps
+    max_switches = 20 * g.n_edges + 50 if max_switches is None else max_switches
+    cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+
+    def pattern_of(lv: np.ndarray, prev: np.ndarray | None) -> np.ndarray:
+        dl = lv @ D
+        pat = dl > tie
+        if prev is not None:  # inside the tie band keep the current arc (no chattering)
+            band = np.abs(dl) <= tie
+            pat = np.where(band, prev, pat)
+        return pat & active
+
+    def generator_T(pat: np.ndarray) -> np.ndarray:
+        key = pat.tobytes()
+        if key not in cache:
+            u = np.where(pat, hi, lo)
+            AT = g.generator(u).T
+            cache[key] = (AT, expm_batch(AT * delta))
+        return cache[key][0]
+
+    pat = pattern_of(lam, None)
+    # Ties at T: let the backward derivative decide (a tiny backward step).
+    if np.any((np.abs(lam @ D) <= tie) & active):
+        probe = expm_batch(generator_T(np.where(active, (lam @ D) >= -tie, False)) * 1e-7) @ lam
+        dl0, dl1 = lam @ D, probe @ D
+        pat = np.where(np.abs(dl0) <= tie, (dl1 - dl0) > 0, pat) & active
+    t = T
+    arcs_t: list[float] = [T]
+    arcs_u: list[np.ndarray] = []
+    n_sw = 0
+    while t > 1e-15 * T:
+        step = min(delta, t)
+        AT = generator_T(pat)
+        Q = cache[pat.tobytes()][1] if step == delta else expm_batch(AT * step)
+        lam_next = Q @ lam
+        new_pat = pattern_of(lam_next, pat)
+        if n_sw >= max_switches or np.array_equal(new_pat, pat):
+            lam, t = lam_next, t - step
+            continue
+        # Locate the first sign change (closest to t) among the edges that flipped.
+        flipped = np.flatnonzero(new_pat != pat)
+        dl_start = lam @ D
+        best = step
+        for e in flipped:
+            def f(s: float, e: int = e, AT: np.ndarray = AT, lam: np.ndarray = lam) -> float:
+                return float((expm_batch(AT * s) @ lam) @ D[:, e])
+            fa, fb = dl_start[e], float(lam_next @ D[:, e])
+            if fa == 0.0:
+                root = 0.0
+            elif np.sign(fa) == np.sign(fb):
+                continue
+            else:
+                root = brentq(f, 0.0, step, xtol=1e-15 * T, rtol=4 * np.finfo(float).eps)
+            best = min(best, root)
+        lam = expm_batch(AT * best) @ lam
+        t -= best
+        arcs_u.append(np.where(pat, hi, lo))
+        arcs_t.append(t)
+        dl = lam @ D
+        pat = pat.copy()
+        for e in flipped:
+            # the edges whose difference crossed (or sits on) zero at the switch flip
+            if abs(dl[e]) <= max(tie, 1e-12 * scale) or np.sign(dl[e]) != np.sign(dl_start[e]):
+                pat[e] = new_pat[e]
+        n_sw += 1
+    arcs_u.append(np.where(pat, hi, lo))
+    arcs_t.append(0.0)
+    times = np.array(arcs_t[::-1])
+    u = np.array(arcs_u[::-1])
+    # drop zero-length arcs created by switches exactly at a step boundary
+    keep = np.diff(times) > 1e-14 * T
+    times = np.concatenate([times[:-1][keep], times[-1:]])
+    u = u[keep]
+    times[0], times[-1] = 0.0, T
+    return compress(times, u)

@@ -1,0 +1,129 @@
+"""Best response and Nash gap: exact gradients, closed forms, brute force, validation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from swarmocp import OpenLoopSchedule, get_case, simulate
+from swarmocp.bestresponse import _GridProblem, _opponents, best_response, nash_gap
+from swarmocp.sweep import expm_batch, extremal_control, flows, forward
+
+
+def _two_region_equilibrium(game, a, b):
+    """The separating closed-form equilibrium schedule of two-region (DESIGN.md §1)."""
+    hi = game.graph.u_max[0]
+    # edges: (0 -> 1), (1 -> 0); the player with more mass in region 1 gathers there
+    to1, to2 = np.array([[0.0, hi]]), np.array([[hi, 0.0]])
+    u1, u2 = (to1, to2) if a >= b else (to2, to1)
+    return OpenLoopSchedule(times=np.array([0.0, game.horizon]), u1=u1, u2=u2)
+
+
+def test_expm_batch_matches_scipy():
+    from scipy.linalg import expm
+    rng = np.random.default_rng(0)
+    game = get_case("ten-region")
+    u = rng.random((20, game.n_edges)) * 3
+    A = game.graph.generator(u) * rng.random(20)[:, None, None] * 2
+    np.testing.assert_allclose(expm_batch(A), expm(A), atol=1e-13)
+
+
+def test_grid_gradient_matches_finite_differences():
+    rng = np.random.default_rng(1)
+    game = get_case("four-region", alpha=3.0)
+    x0, y = rng.dirichlet(np.ones(4)), rng.dirichlet(np.ones(4))
+    Y, w = _opponents(game, y, None)
+    prob = _GridProblem(game, x0, Y, w, np.linspace(0, game.horizon, 9))
+    u = rng.random(prob.K * prob.E)
+    _, grad = prob.evaluate(u)
+    eye = np.eye(u.size)
+    fd = np.array([(prob.evaluate(u + 1e-6 * eye[i])[0] - prob.evaluate(u - 1e-6 * eye[i])[0])
+                   / 2e-6 for i in range(u.size)])
+    np.testing.assert_allclose(grad, fd, atol=1e-8)
+
+
+def test_extremal_control_beats_random_schedules():
+    """The exact sweep maximizes c . x(T) (dynamic programming); no schedule does better."""
+    rng = np.random.default_rng(2)
+    game = get_case("four-region")
+    for _ in range(3):
+        c = rng.normal(size=4)
+        x0 = rng.dirichlet(np.ones(4))
+        t, u = extremal_control(game, c)
+        best = forward(flows(game, t, u), x0)[-1] @ c
+        for _ in range(300):
+            tt = np.sort(np.concatenate([[0, game.horizon], rng.random(5) * game.horizon]))
+            uu = rng.random((6, 4))
+            assert forward(flows(game, tt, uu), x0)[-1] @ c <= best + 1e-12
+
+
+@pytest.mark.parametrize("alpha,horizon,u_max", [(1.0, 2.5, 1.0), (20.0, 1.0, 2.0)])
+def test_two_region_best_response_closed_form(alpha, horizon, u_max):
+    """Against a fixed final state, the best response gathers everything on one side."""
+    from swarmocp import Graph, SwarmGame
+    game = SwarmGame(graph=Graph.bidirected(2, [(0, 1)], u_max=u_max), horizon=horizon,
+                     alpha=alpha)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        a, yb = rng.random(2)
+        r = best_response(game, 1, [a, 1 - a], [yb, 1 - yb])
+        e = np.exp(-horizon * u_max)
+        ends = [1 - (1 - a) * e, a * e]  # region-1 mass gathered in 1, or emptied
+        vals = [(x - yb) * np.tanh(alpha * (x - yb)) for x in ends]
+        assert r.payoff == pytest.approx(max(vals), abs=1e-12)
+
+
+def test_nash_gap_of_closed_form_equilibrium_is_zero_and_deviation_resimulates():
+    game = get_case("two-region")
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        a, b = rng.random(2)
+        sched = _two_region_equilibrium(game, a, b)
+        ng = nash_gap(game, [a, 1 - a], [b, 1 - b], sched)
+        assert abs(ng.gap) <= 1e-12
+        for i in range(2):
+            traj = simulate(game, ng.deviations[i], [a, 1 - a], [b, 1 - b])
+            assert traj.payoffs[i] == pytest.approx(ng.best_responses[i], abs=1e-10)
+
+
+def test_nash_gap_detects_a_bad_strategy():
+    """A player that does nothing is exploitable; the gap is its exact improvement."""
+    game = get_case("four-region")
+    rng = np.random.default_rng(5)
+    x1, x2 = rng.dirichlet(np.ones(4)), rng.dirichlet(np.ones(4))
+    zero = np.zeros((1, 4))
+    sched = OpenLoopSchedule(times=np.array([0.0, game.horizon]), u1=zero, u2=zero)
+    ng = nash_gap(game, x1, x2, sched)
+    assert ng.gap > 1e-2
+    assert len(ng.responses[0].local_values) >= 3
+    for i in range(2):
+        traj = simulate(game, ng.deviations[i], x1, x2)
+        assert traj.payoffs[i] == pytest.approx(ng.best_responses[i], abs=1e-10)
+        assert ng.gains[i] == pytest.approx(ng.best_responses[i] - ng.payoffs[i])
+
+
+def test_mixture_best_response_is_expected_payoff():
+    game = get_case("four-region")
+    rng = np.random.default_rng(6)
+    x0 = rng.dirichlet(np.ones(4))
+    Y = rng.dirichlet(np.ones(4), size=2)
+    w = np.array([0.3, 0.7])
+    r = best_response(game, 2, x0, Y, weights=w)
+    xT = forward(flows(game, r.times, r.controls), x0)[-1]
+    expected = sum(wj * game.payoffs(xT, yj)[0] for wj, yj in zip(w, Y, strict=True))
+    assert r.payoff == pytest.approx(expected, abs=1e-12)
+
+
+def test_best_response_validation():
+    game = get_case("four-region")
+    x = np.full(4, 0.25)
+    with pytest.raises(ValueError, match="player"):
+        best_response(game, 3, x, x)
+    with pytest.raises(ValueError, match="opponent_final_state"):
+        best_response(game, 1, x, np.ones(3) / 3)
+    with pytest.raises(ValueError, match="weights"):
+        best_response(game, 1, x, np.stack([x, x]), weights=[0.5, 0.6])
+    with pytest.raises(ValueError, match="x_own_0"):
+        best_response(game, 1, [0.5, 0.5, 0.5, -0.5], x)
+    with pytest.raises(TypeError, match="schedule"):
+        nash_gap(game, x, x, "not a schedule")
