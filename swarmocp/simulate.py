@@ -11,10 +11,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from .game import SwarmGame
 from .policy import OpenLoopSchedule, Policy
+from .sweep import expm_batch as expm
 
 __all__ = ["DEFAULT_DT", "Trajectory", "costates", "propagate", "simulate"]
 
