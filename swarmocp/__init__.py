@@ -13,7 +13,7 @@ from .cases import CASES, get_case, load_game
 from .game import SwarmGame
 from .graph import Graph
 from .model import GameAlgebra, NumpyOps
-from .policy import FeedbackPolicy, OpenLoopSchedule, Policy
+from .policy import CombinedPolicy, FeedbackPolicy, OpenLoopSchedule, Policy
 from .simulate import Trajectory, costates, propagate, simulate
 from .states import sample_states, validate_density
 from .symbolic import SymbolicModel, symbolic
@@ -26,6 +26,7 @@ except PackageNotFoundError:  # running from a source tree without installation
 __all__ = [
     "CASES",
     "BestResponse",
+    "CombinedPolicy",
     "FeedbackPolicy",
     "GameAlgebra",
     "Graph",

@@ -14,7 +14,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["FeedbackPolicy", "OpenLoopSchedule", "Policy"]
+__all__ = ["CombinedPolicy", "FeedbackPolicy", "OpenLoopSchedule", "Policy"]
 
 
 @runtime_checkable
@@ -96,3 +96,18 @@ class FeedbackPolicy:
 
     def control(self, t: float, x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self._fn(t, x1, x2)
+
+
+class CombinedPolicy:
+    """Player 1 plays ``policy1``'s control, player 2 plays ``policy2``'s.
+
+    Used to judge deviations: e.g. player 1 switches to an open-loop schedule
+    while player 2 keeps its feedback policy (and keeps reacting).
+    """
+
+    def __init__(self, policy1: Policy, policy2: Policy) -> None:
+        self.policy1 = policy1
+        self.policy2 = policy2
+
+    def control(self, t: float, x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.policy1.control(t, x1, x2)[0], self.policy2.control(t, x1, x2)[1]
