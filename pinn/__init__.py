@@ -8,11 +8,12 @@ swarmocp policy (``model.control(t, x1, x2)``). The HJI residual
 """
 
 from .config import PRESETS, PINNConfig, load_config, preset
+from .data import Supervision, supervision_from_dataset
 from .network import FunctionValue, ValueEval, ValueNetwork
 from .ops import TorchOps, torch_algebra
 from .policy import PINNModel, load_model
 from .residual import HJIResidual, hji_residual, nash_controls
-from .train import Supervision, TrainResult, horizon_schedule, lr_schedule, sample_points, train
+from .train import TrainResult, horizon_schedule, lr_schedule, sample_points, train
 
 __all__ = [
     "PRESETS",
@@ -33,6 +34,7 @@ __all__ = [
     "nash_controls",
     "preset",
     "sample_points",
+    "supervision_from_dataset",
     "torch_algebra",
     "train",
 ]

@@ -24,17 +24,18 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import torch
 
 from .config import PINNConfig
 from .coords import reduce_gradient
+from .data import Supervision
 from .network import ValueNetwork
 from .ops import torch_algebra
 from .residual import hji_residual
 
-__all__ = ["Supervision", "TrainResult", "horizon_schedule", "lr_schedule", "resolve_device",
+__all__ = ["TrainResult", "horizon_schedule", "lr_schedule", "resolve_device",
            "sample_points", "train"]
 
 LOG_COLUMNS = ("step", "phase", "lr", "tau_max", "loss", "residual_1", "residual_2",
@@ -88,35 +89,6 @@ def sample_points(game: Any, n: int, tau_max: float, generator: torch.Generator,
     if n0:
         tau[:n0] = 0.0
     return x[0], x[1], tau
-
-
-class Supervision(NamedTuple):
-    """Supervised targets (e.g. points of certified equilibrium trajectories).
-
-    Attributes
-    ----------
-    x1, x2 : Tensor (N, M)
-    tau : Tensor (N, 1)
-        Time-to-go.
-    value : Tensor (N, 2)
-        ``(V1, V2)`` targets (NaN where unknown).
-    lam1, lam2 : Tensor (N, M)
-        Own costates ``grad_{x1} V_1`` and ``grad_{x2} V_2`` (any representative;
-        compared in reduced coordinates; NaN where unknown).
-    """
-
-    x1: torch.Tensor
-    x2: torch.Tensor
-    tau: torch.Tensor
-    value: torch.Tensor
-    lam1: torch.Tensor
-    lam2: torch.Tensor
-
-    def to(self, device: torch.device, dtype: torch.dtype) -> Supervision:
-        return Supervision(*(t.to(device=device, dtype=dtype) for t in self))
-
-    def __len__(self) -> int:
-        return int(self.x1.shape[0])
 
 
 @dataclass
@@ -200,7 +172,8 @@ def _save_checkpoint(path: Path, state: dict[str, Any]) -> None:
 def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
           checkpoint: str | Path | None = None, resume: bool = False,
           log_csv: str | Path | None = None, progress: bool | None = None,
-          device: str | torch.device | None = None) -> TrainResult:
+          device: str | torch.device | None = None,
+          stop_at_step: int | None = None) -> TrainResult:
     """Train a :class:`~pinn.network.ValueNetwork` for ``game``.
 
     Parameters
@@ -218,6 +191,9 @@ def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
         tqdm bar on stderr; default: only when stderr is a terminal.
     device : str, optional
         Overrides ``config.device``.
+    stop_at_step : int, optional
+        Stop after this many steps as if interrupted (checkpoint written, no
+        L-BFGS); a later ``resume=True`` run continues to the end.
     """
     from tqdm.auto import tqdm
 
@@ -270,8 +246,9 @@ def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
     t0 = time.perf_counter() - elapsed
     step = start
     T = game.horizon
+    stop = cfg.total_steps if stop_at_step is None else min(cfg.total_steps, int(stop_at_step))
     try:
-        for step in range(start, cfg.total_steps):
+        for step in range(start, stop):
             tau_max = horizon_schedule(step, cfg, T)
             lr = lr_schedule(step, cfg)
             for group in opt.param_groups:
@@ -311,7 +288,7 @@ def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
             bar.update(1)
             if ckpt is not None and done % cfg.checkpoint_every == 0:
                 _save_checkpoint(ckpt, snapshot(done, time.perf_counter() - t0))
-        step = cfg.total_steps
+        step = stop
     except KeyboardInterrupt:
         if ckpt is not None:
             _save_checkpoint(ckpt, snapshot(step, time.perf_counter() - t0))
@@ -319,6 +296,14 @@ def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
     finally:
         bar.close()
     lbfgs_loss = None
+    if stop < cfg.total_steps:
+        wall = time.perf_counter() - t0
+        if ckpt is not None:
+            _save_checkpoint(ckpt, snapshot(stop, wall))
+        if log_f is not None:
+            log_f.close()
+        return TrainResult(network=net, config=cfg, game=game, steps=stop, wall_time_s=wall,
+                           history=history, device=str(dev))
     if cfg.lbfgs_steps > 0:
         lbfgs_loss = _lbfgs_polish(net, game, cfg, gen, dev, dtype, data)
         row = {"step": cfg.total_steps, "phase": "lbfgs", "lr": 1.0, "tau_max": T,

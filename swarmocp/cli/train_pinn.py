@@ -1,0 +1,69 @@
+"""``swarmocp train-pinn``: train the HJI value network of a game and save it as a model file."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .common import add_game_options, game_from_args, print_json
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "train-pinn", help="train a PINN for both players' feedback Nash values (needs torch)",
+        description="Train a physics-informed network for the HJI values V1, V2 of a game and "
+        "save it (weights, game and config in one safe file) for use as a policy. See "
+        "docs/pinn.md.")
+    add_game_options(p)
+    p.add_argument("--config", default="quick", metavar="PRESET|FILE.toml",
+                   help="preset (quick, paper) or a TOML file overriding a preset "
+                   "(default: quick)")
+    p.add_argument("--data", metavar="DATASET.h5",
+                   help="ground-truth dataset for the supervised/hybrid loss terms")
+    p.add_argument("--out", required=True, metavar="MODEL.pt", help="model file to write")
+    p.add_argument("--device", default=None,
+                   help="auto, cpu, cuda or cuda:N (default: the config's, auto)")
+    p.add_argument("--steps", type=int, help="override the config's Adam steps")
+    p.add_argument("--seed", type=int, help="override the config's seed")
+    p.add_argument("--checkpoint", metavar="FILE", help="checkpoint file (default: MODEL.ckpt)")
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
+    p.add_argument("--log", metavar="FILE.csv", help="CSV log of every loss term")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        print("swarmocp: error: train-pinn needs torch: pip install 'swarmocp[pinn]'",
+              file=sys.stderr)
+        return 2
+    from pinn import load_config, supervision_from_dataset, train
+
+    game = game_from_args(args)
+    config = load_config(args.config, game)
+    changes = {k: getattr(args, k) for k in ("steps", "seed") if getattr(args, k) is not None}
+    if args.device is not None:
+        changes["device"] = args.device
+    if changes:
+        config = config.replace(**changes)
+    data = supervision_from_dataset(args.data, game) if args.data else None
+    ckpt = args.checkpoint or (args.out + ".ckpt")
+    result = train(game, config, data=data, checkpoint=ckpt, resume=args.resume,
+                   log_csv=args.log, progress=False if args.no_progress else None)
+    model = result.model()
+    model.save(args.out)
+    last = next((h for h in reversed(result.history) if h.get("phase") != "lbfgs"), {})
+    summary = {"model": args.out, "game": game.name, "device": result.device,
+               "steps": result.steps, "wall_time_s": result.wall_time_s,
+               "final_loss": last.get("loss"), "lbfgs_loss": result.lbfgs_loss,
+               "config": config.to_dict()}
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"trained {game.name!r} for {result.steps} steps on {result.device} in "
+              f"{result.wall_time_s:.1f} s (final loss {summary['final_loss']:.3g}); "
+              f"model written to {args.out}")
+    return 0

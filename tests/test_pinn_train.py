@@ -1,0 +1,151 @@
+"""PINN training: schedules, loss decrease, resume, logging, supervision, config."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+import swarmocp as so  # noqa: E402
+from pinn import (  # noqa: E402
+    PINNConfig,
+    horizon_schedule,
+    load_config,
+    lr_schedule,
+    preset,
+    sample_points,
+    train,
+)
+from pinn.data import Supervision, supervision_from_points  # noqa: E402
+from pinn.train import LOG_COLUMNS, resolve_device  # noqa: E402
+
+TINY = dict(width=16, depth=2, batch_size=64, device="cpu", log_every=10)
+
+
+def test_schedules_are_pure_functions_of_the_step() -> None:
+    cfg = PINNConfig(pretrain_steps=10, curriculum_steps=20, steps=40, lr=1e-2, lr_final=1e-4)
+    assert horizon_schedule(0, cfg, 2.5) == 0.0
+    assert horizon_schedule(9, cfg, 2.5) == 0.0
+    assert horizon_schedule(10, cfg, 2.5) == pytest.approx(2.5 / 20)
+    assert horizon_schedule(29, cfg, 2.5) == pytest.approx(2.5)
+    assert horizon_schedule(49, cfg, 2.5) == pytest.approx(2.5)
+    assert lr_schedule(0, cfg) == pytest.approx(1e-2)
+    assert lr_schedule(cfg.total_steps - 1, cfg) == pytest.approx(1e-4)
+    assert lr_schedule(25, cfg) == lr_schedule(25, cfg)
+
+
+def test_sample_points_lie_on_the_simplex(four_region: so.SwarmGame) -> None:
+    g = torch.Generator().manual_seed(0)
+    x1, x2, tau = sample_points(four_region, 500, 1.5, g, terminal_fraction=0.2,
+                                dtype=torch.float64)
+    for x in (x1, x2):
+        assert torch.all(x >= 0)
+        np.testing.assert_allclose(x.sum(-1).numpy(), 1.0, atol=1e-12)
+    assert torch.all(tau[:100] == 0) and tau.max() <= 1.5 and tau[100:].min() > 0
+
+
+def test_short_training_lowers_the_loss(two_region: so.SwarmGame, tmp_path) -> None:
+    cfg = PINNConfig(steps=300, **TINY)
+    log = tmp_path / "log.csv"
+    res = train(two_region, cfg, log_csv=log, progress=False)
+    first = np.mean([h["loss"] for h in res.history[:3]])
+    last = np.mean([h["loss"] for h in res.history[-3:]])
+    assert last < 0.5 * first
+    rows = list(csv.DictReader(log.open()))
+    assert tuple(rows[0]) == LOG_COLUMNS
+    assert len(rows) == 30 and rows[-1]["step"] == "300"
+
+
+def test_soft_terminal_pretraining_fits_the_boundary(two_region: so.SwarmGame) -> None:
+    cfg = PINNConfig(terminal="soft", pretrain_steps=200, steps=20, curriculum_steps=20,
+                     terminal_fraction=0.25, lr=1e-2, lr_final=1e-3, **TINY)
+    res = train(two_region, cfg, progress=False)
+    pre = [h for h in res.history if h["phase"] == "pretrain"]
+    assert all(h["tau_max"] == 0.0 for h in pre)
+    assert pre[-1]["terminal"] < 0.1 * pre[0]["terminal"]
+
+
+def test_resume_continues_exactly(two_region: so.SwarmGame, tmp_path) -> None:
+    cfg = PINNConfig(steps=60, checkpoint_every=30, resample_every=20, resample_pool=256,
+                     resample_keep=32, **TINY)
+    full = train(two_region, cfg, progress=False)
+    ckpt = tmp_path / "run.ckpt"
+    train(two_region, cfg, checkpoint=ckpt, progress=False, stop_at_step=30)
+    resumed = train(two_region, cfg, checkpoint=ckpt, resume=True, progress=False)
+    for a, b in zip(full.network.state_dict().values(), resumed.network.state_dict().values(),
+                    strict=True):
+        assert torch.equal(a, b)
+    with pytest.raises(ValueError, match="another game or config"):
+        train(two_region, cfg.replace(seed=1), checkpoint=ckpt, resume=True, progress=False)
+
+
+def test_lbfgs_polish_lowers_the_loss(two_region: so.SwarmGame) -> None:
+    cfg = PINNConfig(steps=100, lbfgs_steps=40, lbfgs_batch=256, **TINY)
+    res = train(two_region, cfg, progress=False)
+    assert res.history[-1]["phase"] == "lbfgs"
+    assert res.lbfgs_loss < res.history[-2]["loss"]
+
+
+def test_supervised_loss_fits_closed_form_data(two_region: so.SwarmGame) -> None:
+    sup = supervision_from_points(closed_form_points(two_region, 400, seed=0))
+    assert isinstance(sup, Supervision) and len(sup) == 400
+    cfg = PINNConfig(steps=200, residual_weight=0.0, value_weight=1.0, costate_weight=1.0,
+                     **TINY)
+    res = train(two_region, cfg, data=sup, progress=False)
+    assert res.history[-1]["data_value"] < 0.2 * res.history[0]["data_value"]
+    assert res.history[-1]["data_costate"] < res.history[0]["data_costate"]
+
+
+def closed_form_points(game: so.SwarmGame, n: int, seed: int) -> dict[str, np.ndarray]:
+    """Two-region closed-form values and own costates (reduced gradient, last entry 0)."""
+    x1, x2 = so.sample_states(2, n, seed=seed)
+    tau = np.random.default_rng(seed).uniform(0, game.horizon, n)
+    d = x1[:, 0] - x2[:, 0]
+    ds = 1 - np.exp(-tau) * (1 - np.abs(d))
+    v = ds * np.tanh(game.alpha * ds)
+    dv = np.tanh(game.alpha * ds) + game.alpha * ds / np.cosh(game.alpha * ds) ** 2
+    g = dv * np.exp(-tau) * np.sign(d)
+    z = np.zeros(n)
+    return {"x1": x1, "x2": x2, "tau": tau, "V1": v, "V2": v,
+            "lam1": np.stack([g, z], -1), "lam2": np.stack([-g, z], -1)}
+
+
+def test_config_presets_and_toml(tmp_path, four_region: so.SwarmGame) -> None:
+    paper = preset("paper", four_region)
+    assert (paper.width, paper.depth, paper.lr, paper.lr_final) == (64, 3, 2e-5, 1e-6)
+    assert preset("paper", so.get_case("ten-region")).width == 128
+    f = tmp_path / "c.toml"
+    f.write_text('preset = "paper"\nsteps = 7\nwidth = 8\n')
+    cfg = load_config(f)
+    assert (cfg.steps, cfg.width, cfg.terminal) == (7, 8, "soft")
+    assert PINNConfig.from_dict(json_roundtrip(cfg)) == cfg
+    f.write_text("stepz = 7\n")
+    with pytest.raises(ValueError, match="unknown PINN config key"):
+        load_config(f)
+    with pytest.raises(ValueError, match="must be a preset"):
+        load_config("fast")
+    with pytest.raises(ValueError, match="unknown PINN preset"):
+        preset("fast")
+    with pytest.raises(ValueError, match="batch_size"):
+        PINNConfig(batch_size=0)
+    with pytest.raises(ValueError, match="terminal_fraction"):
+        PINNConfig(terminal_fraction=1.5)
+
+
+def json_roundtrip(cfg: PINNConfig) -> dict:
+    import json
+
+    return json.loads(cfg.to_json())
+
+
+def test_device_resolution() -> None:
+    assert resolve_device("cpu").type == "cpu"
+    assert resolve_device("auto").type == ("cuda" if torch.cuda.is_available() else "cpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="CUDA is not available"):
+            resolve_device("cuda")
+    with pytest.raises(ValueError, match="device"):
+        resolve_device("tpu:9")
