@@ -56,6 +56,7 @@ class PolicyEvaluation:
 
 def evaluate_policy(game: SwarmGame, policy: Policy, x1_0: np.ndarray, x2_0: np.ndarray, *,
                     dt: float = DEFAULT_DT, method: str = "auto", nash_gaps: bool = True,
+                    gap_indices: np.ndarray | None = None,
                     gap_options: dict[str, Any] | None = None,
                     progress: bool | None = None) -> PolicyEvaluation:
     """Roll ``policy`` out from every state and (optionally) compute each outcome's Nash gap.
@@ -68,6 +69,8 @@ def evaluate_policy(game: SwarmGame, policy: Policy, x1_0: np.ndarray, x2_0: np.
         open-loop schedules are exact).
     nash_gaps : bool
         Compute the Nash gap of each realized schedule (the costly part).
+    gap_indices : array of int, optional
+        Only these states get a Nash gap (default: all); the others hold NaN.
     gap_options : dict
         Options of :func:`swarmocp.nash_gap`.
     progress : bool, optional
@@ -87,7 +90,8 @@ def evaluate_policy(game: SwarmGame, policy: Policy, x1_0: np.ndarray, x2_0: np.
     if nash_gaps:
         from tqdm.auto import tqdm
 
-        it = tqdm(range(n), desc="Nash gaps", unit="state", file=sys.stderr,
+        todo = range(n) if gap_indices is None else np.asarray(gap_indices, dtype=int)
+        it = tqdm(todo, desc="Nash gaps", unit="state", file=sys.stderr,
                   disable=not (sys.stderr.isatty() if progress is None else progress))
         for i in it:
             tr = traj[i]

@@ -1,0 +1,75 @@
+"""Dataset generation throughput (issue: ground-truth datasets at scale).
+
+Measures, in one run on this machine:
+- four-region: certified samples per second with 1 and with 2 local workers (same seed; the
+  two datasets must be identical), and their ratio (target >= 1.8x);
+- two-region, 1000 states (the paper's validation size), all cores (target <= 60 s);
+- four-region, 1000 states, all cores (target <= 300 s).
+
+    python benchmarks/bench_dataset.py --out bench-dataset.json [--quick]
+
+``--quick`` uses 100-state runs (a smoke test, not the acceptance numbers).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import swarmocp as so
+from swarmocp.dataset import generate_dataset, load_dataset
+
+
+def run(case: str, n: int, workers: int, path: Path, seed: int = 0) -> dict:
+    if path.exists():
+        path.unlink()
+    t0 = time.perf_counter()
+    s = generate_dataset(so.get_case(case), path, n=n, seed=seed, workers=workers,
+                         progress=False, overwrite=True)
+    wall = time.perf_counter() - t0
+    s["wall_s"] = wall
+    s["certified_per_s"] = s["certified"] / wall
+    return s
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="bench-dataset.json")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--scaling-n", type=int, default=400,
+                    help="four-region states for the 1-vs-2-worker comparison")
+    args = ap.parse_args()
+    n_big = 100 if args.quick else 1000
+    n_scale = 60 if args.quick else args.scaling_n
+    res: dict = {"cpu_count": os.cpu_count()}
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        one = run("four-region", n_scale, 1, d / "w1.h5")
+        two = run("four-region", n_scale, 2, d / "w2.h5")
+        diffs = load_dataset(d / "w1.h5").differences(load_dataset(d / "w2.h5"))
+        res["four_region_scaling"] = {
+            "n": n_scale, "workers1": one, "workers2": two,
+            "speedup": two["certified_per_s"] / one["certified_per_s"],
+            "identical": not diffs, "differences": diffs,
+        }
+        res["two_region_1000"] = run("two-region", n_big, os.cpu_count() or 1, d / "t.h5")
+        res["four_region_1000"] = run("four-region", n_big, os.cpu_count() or 1, d / "f.h5")
+    sc = res["four_region_scaling"]
+    print(f"four-region n={sc['n']}: 1 worker {sc['workers1']['certified_per_s']:.2f} cert/s, "
+          f"2 workers {sc['workers2']['certified_per_s']:.2f} cert/s, speedup "
+          f"{sc['speedup']:.2f}x (target >= 1.8), identical={sc['identical']}")
+    for key, target in (("two_region_1000", 60), ("four_region_1000", 300)):
+        r = res[key]
+        print(f"{key}: n={r['n']} wall {r['wall_s']:.1f} s (target <= {target} s), certified "
+              f"{r['certified']}, failed {r['failed_by_status']}, median solve "
+              f"{r['median_solve_s']:.4f} s")
+    Path(args.out).write_text(json.dumps(res, indent=2, default=float) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,354 @@
+"""Generate a ground-truth dataset: parallel, resumable, reproducible from a seed.
+
+Work is split into chunks of samples. Finished chunks go first to a journal
+directory beside the output (``PATH.journal/``, one small ``.npz`` per chunk,
+each written to a temporary name and renamed), and every ``checkpoint_s``
+seconds the whole HDF5 file is rewritten atomically from the file's previous
+contents plus the journal. So whenever the process dies — Ctrl-C, SIGKILL, a
+crash — ``PATH`` is a complete readable file, at most the chunks in flight are
+lost, and running the same command again resumes. The journal is removed when
+the dataset is complete.
+
+Every sample's result depends only on its initial state (drawn up front from
+the seed) and the solver options, so 1 worker, ``K`` workers and a Dask
+cluster write identical datasets (timings aside).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import sys
+import time
+import zipfile
+from collections.abc import Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..game import SwarmGame
+from ..states import SAMPLERS, sample_states
+from .format import FORMAT_NAME, FORMAT_VERSION, load_dataset, read_meta, write_dataset
+from .sample import solve_chunk
+
+__all__ = ["PARAMETER_KEYS", "generate_dataset", "journal_path"]
+
+#: Metadata that defines a dataset; a rerun with any of these changed is refused.
+PARAMETER_KEYS = ("game_toml", "sampler", "seed", "n", "grid_intervals", "options")
+
+
+def journal_path(out: Path) -> Path:
+    return out.with_name(out.name + ".journal")
+
+
+class _Store:
+    """The dataset's arrays while it is being generated."""
+
+    def __init__(self, game: SwarmGame, x1: np.ndarray, x2: np.ndarray, grid: np.ndarray):
+        n, M, E, G1 = x1.shape[0], game.n_vertices, game.n_edges, grid.size
+        nan = np.nan
+        self.a: dict[str, np.ndarray] = {
+            "t": grid, "x1_0": x1, "x2_0": x2, "done": np.zeros(n, bool),
+            "status": np.full(n, -1, np.int16), "success": np.zeros(n, bool),
+            "certified": np.zeros(n, bool), "payoffs": np.full((n, 2), nan),
+            "nash_gap": np.full(n, nan), "solve_time_s": np.full(n, nan),
+            "message": np.array([""] * n, dtype=object),
+            "equilibrium": np.array(["none"] * n, dtype=object),
+            "x1": np.full((n, G1, M), nan), "x2": np.full((n, G1, M), nan),
+            "lam1": np.full((n, G1, M), nan), "lam2": np.full((n, G1, M), nan),
+            "u1": np.full((n, G1, E), nan), "u2": np.full((n, G1, E), nan),
+        }
+        self.sched: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = [
+            (np.zeros(0), np.zeros((0, E)), np.zeros((0, E))) for _ in range(n)]
+
+    def put(self, rec: dict[str, Any]) -> None:
+        i = int(rec["index"])
+        for k in ("status", "success", "certified", "payoffs", "nash_gap", "solve_time_s",
+                  "message", "equilibrium", "x1", "x2", "lam1", "lam2", "u1", "u2"):
+            self.a[k][i] = rec[k]
+        self.sched[i] = (np.asarray(rec["schedule_times"], float),
+                         np.asarray(rec["schedule_u1"], float).reshape(-1, self.a["u1"].shape[2]),
+                         np.asarray(rec["schedule_u2"], float).reshape(-1, self.a["u1"].shape[2]))
+        self.a["done"][i] = True
+
+    def load_file(self, path: Path) -> None:
+        ds = load_dataset(path)
+        if not (np.array_equal(ds.x1_0, self.a["x1_0"]) and np.array_equal(ds.x2_0,
+                                                                            self.a["x2_0"])):
+            raise ValueError(f"{str(path)!r}: stored initial states differ from those drawn from "
+                             "the seed; use --overwrite to regenerate")
+        for k in self.a:
+            if k not in ("t", "x1_0", "x2_0"):
+                self.a[k] = np.array(getattr(ds, k), dtype=self.a[k].dtype)
+        for i in np.flatnonzero(ds.done):
+            sch = ds.schedule(int(i))
+            if sch is not None:
+                self.sched[i] = (np.array(sch.times), np.array(sch.u1), np.array(sch.u2))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        a = dict(self.a)
+        E = a["u1"].shape[2]
+        lens = [s[0].size for s in self.sched]
+        a["schedule_offsets"] = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
+        a["schedule_u_offsets"] = np.concatenate(
+            [[0], np.cumsum([s[1].shape[0] for s in self.sched])]).astype(np.int64)
+        a["schedule_times"] = (np.concatenate([s[0] for s in self.sched]) if sum(lens)
+                               else np.zeros(0))
+        for j, key in ((1, "schedule_u1"), (2, "schedule_u2")):
+            rows = [s[j] for s in self.sched if s[j].size]
+            a[key] = np.concatenate(rows) if rows else np.zeros((0, E))
+        return a
+
+
+# ---------------------------------------------------------------------- journal
+def _journal_write(jdir: Path, records: list[dict[str, Any]]) -> Path:
+    name = f"chunk-{int(records[0]['index']):08d}-{os.getpid()}-{time.monotonic_ns()}"
+    tmp = jdir / f".{name}.tmp.npz"
+    flat: dict[str, Any] = {}
+    for j, r in enumerate(records):
+        for k, v in r.items():
+            flat[f"{j}/{k}"] = np.asarray(v)
+    np.savez(tmp, n=np.asarray(len(records)), **flat)
+    final = jdir / f"{name}.npz"
+    os.replace(tmp, final)
+    return final
+
+
+def _journal_read(jdir: Path) -> Iterator[tuple[Path, list[dict[str, Any]]]]:
+    for p in sorted(jdir.glob("chunk-*.npz")):
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                n = int(z["n"])
+                recs = []
+                for j in range(n):
+                    r = {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith(f"{j}/")}
+                    for s in ("message", "equilibrium"):
+                        r[s] = str(r[s])
+                    recs.append(r)
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+            continue  # a torn write cannot happen (rename), but never trust a journal blindly
+        yield p, recs
+
+
+# ---------------------------------------------------------------------- execution
+def _chunks(indices: np.ndarray, size: int) -> list[np.ndarray]:
+    return [indices[i:i + size] for i in range(0, indices.size, size)]
+
+
+def _run_serial(tasks, submit_args):
+    for task in tasks:
+        yield solve_chunk(*submit_args(task))
+
+
+def _run_pool(tasks, submit_args, workers: int):
+    ctx = get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        pending = set()
+        it = iter(tasks)
+        try:
+            for task in it:
+                pending.add(pool.submit(solve_chunk, *submit_args(task)))
+                if len(pending) >= 2 * workers:
+                    break
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    yield fut.result()
+                    nxt = next(it, None)
+                    if nxt is not None:
+                        pending.add(pool.submit(solve_chunk, *submit_args(nxt)))
+        except BaseException:
+            for fut in pending:
+                fut.cancel()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+def _run_dask(tasks, submit_args, address: str):
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise ValueError("--scheduler needs dask.distributed: pip install 'swarmocp[dask]'"
+                         ) from None
+    try:
+        client = Client(address, timeout="20s")
+    except (OSError, TimeoutError) as exc:
+        raise ValueError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from None
+    try:
+        futures = [client.submit(solve_chunk, *submit_args(t), pure=False) for t in tasks]
+        for fut in as_completed(futures):
+            yield fut.result()
+    finally:
+        client.close()
+
+
+# ---------------------------------------------------------------------- entry point
+def generate_dataset(
+    game: SwarmGame,
+    out: str | Path,
+    *,
+    n: int,
+    seed: int = 0,
+    sampler: str = "dirichlet",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    overwrite: bool = False,
+    options: dict[str, Any] | None = None,
+    grid_intervals: int = 100,
+    chunk_size: int | None = None,
+    checkpoint_s: float = 10.0,
+    progress: bool | None = None,
+) -> dict[str, Any]:
+    """Solve ``n`` initial states and write (or resume) the dataset at ``out``.
+
+    Parameters
+    ----------
+    game : SwarmGame
+    out : path
+        The HDF5 file, used exactly as given (no extension added).
+    n, seed, sampler
+        Initial states ``sample_states(M, n, seed=seed, method=sampler)``.
+    workers : int, optional
+        Local worker processes (default: all cores). Ignored with ``scheduler``.
+    scheduler : str, optional
+        Address of a Dask distributed scheduler (``tcp://host:port``); the
+        chunks run on its workers instead of local processes.
+    overwrite : bool
+        Replace an existing file made with other parameters (otherwise refused).
+    options : dict
+        Keyword options for :func:`swarmocp.solve_open_loop` (stored in the file).
+    grid_intervals : int
+        The common time grid has ``grid_intervals + 1`` points on ``[0, T]``.
+    chunk_size : int, optional
+        Samples per unit of work (default: chosen from ``n`` and the workers).
+    checkpoint_s : float
+        Seconds between atomic rewrites of ``out``.
+    progress : bool, optional
+        Progress bar on stderr (default: when stderr is a terminal).
+
+    Returns
+    -------
+    dict
+        The summary: ``n``, ``succeeded``, ``certified``, ``failed_by_status``,
+        ``mean_payoffs`` (certified samples), ``median_solve_s``, ``wall_s``,
+        ``samples_per_s`` (samples solved in this run per second), ``resumed``
+        (samples found already done), ``out``.
+    """
+    t_start = time.perf_counter()
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+        raise ValueError(f"`n` must be a positive integer; got {n!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"`seed` must be a non-negative integer; got {seed!r}")
+    if sampler not in SAMPLERS:
+        raise ValueError(f"`sampler` must be one of {SAMPLERS}; got {sampler!r}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise ValueError(f"`workers` must be a positive integer; got {workers!r}")
+    if not isinstance(grid_intervals, int) or grid_intervals < 1:
+        raise ValueError(f"`grid_intervals` must be a positive integer; got {grid_intervals!r}")
+    out = Path(out)
+    if out.exists() and out.is_dir():
+        raise ValueError(f"--out {str(out)!r} is a directory; give a file path")
+    if not out.parent.exists():
+        raise ValueError(f"--out {str(out)!r}: directory {str(out.parent)!r} does not exist")
+    options = dict(options or {})
+    workers = workers or os.cpu_count() or 1
+
+    from .. import __version__
+
+    meta = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION,
+            "swarmocp_version": __version__, "game_toml": game.to_toml(), "game_name": game.name,
+            "alpha": game.alpha, "horizon": game.horizon, "n_vertices": game.n_vertices,
+            "n_edges": game.n_edges, "sampler": sampler, "seed": int(seed), "n": int(n),
+            "grid_intervals": int(grid_intervals), "options": options}
+    x1, x2 = sample_states(game.n_vertices, int(n), seed=int(seed), method=sampler)
+    grid = np.linspace(0.0, game.horizon, grid_intervals + 1)
+    store = _Store(game, x1, x2, grid)
+    jdir = journal_path(out)
+
+    if out.exists() and not overwrite:
+        old = read_meta(out)  # raises a clear ValueError for foreign/corrupt files
+        changed = [k for k in PARAMETER_KEYS if _norm(old.get(k)) != _norm(meta[k])]
+        if changed:
+            raise ValueError(f"{str(out)!r} holds a dataset with different parameters "
+                             f"({', '.join(changed)}); use --overwrite to replace it")
+        store.load_file(out)
+    elif overwrite and jdir.exists():
+        shutil.rmtree(jdir)
+    jdir.mkdir(exist_ok=True)
+    for _, recs in _journal_read(jdir):
+        for r in recs:
+            store.put(r)
+    resumed = int(store.a["done"].sum())
+
+    todo = np.flatnonzero(~store.a["done"])
+    size = chunk_size or max(1, min(16, math.ceil(todo.size / (8 * workers)) if todo.size else 1))
+    tasks = _chunks(todo, size)
+    game_toml = game.to_toml()
+
+    def submit_args(idx: np.ndarray):
+        return (game_toml, idx.tolist(), x1[idx], x2[idx], options, grid)
+
+    if scheduler is not None:
+        runner = _run_dask(tasks, submit_args, scheduler)
+    elif workers == 1:
+        runner = _run_serial(tasks, submit_args)
+    else:
+        runner = _run_pool(tasks, submit_args, min(workers, max(1, len(tasks))))
+
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=int(n), initial=resumed, unit="sample", desc=f"dataset {game.name}",
+               disable=not (sys.stderr.isatty() if progress is None else progress),
+               file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+    journal_files: list[Path] = []
+    last_ckpt = time.perf_counter()
+    solved = 0
+
+    def checkpoint() -> None:
+        write_dataset(out, meta, store.arrays())
+        for p in journal_files:
+            p.unlink(missing_ok=True)
+        journal_files.clear()
+
+    try:
+        for recs in runner:
+            for r in recs:
+                store.put(r)
+            journal_files.append(_journal_write(jdir, recs))
+            solved += len(recs)
+            bar.update(len(recs))
+            cert = int((store.a["done"] & store.a["certified"]).sum())
+            bar.set_postfix(certified=cert, failed=int(store.a["done"].sum()) - cert,
+                            refresh=False)
+            if time.perf_counter() - last_ckpt > checkpoint_s:
+                checkpoint()
+                last_ckpt = time.perf_counter()
+        checkpoint()
+    except BaseException:
+        try:
+            checkpoint()  # keep what finished; the journal covers a failure here
+        finally:
+            bar.close()
+        raise
+    bar.close()
+    if bool(store.a["done"].all()):
+        shutil.rmtree(jdir, ignore_errors=True)
+    wall = time.perf_counter() - t_start
+    summary = load_dataset(out).summary()
+    summary.update(wall_s=wall, samples_per_s=(solved / wall if wall > 0 else float("nan")),
+                   resumed=resumed, out=str(out))
+    return summary
+
+
+def _norm(v: Any) -> Any:
+    """Compare metadata robustly across HDF5 round trips (numbers, JSON dicts)."""
+    if isinstance(v, np.generic):
+        v = v.item()
+    return json.dumps(v, sort_keys=True, default=str)
+

@@ -1,0 +1,165 @@
+"""Ground-truth datasets: content, determinism across workers and Dask, crash safety, format."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+import swarmocp as so
+from swarmocp.cli import main
+from swarmocp.dataset import generate_dataset, load_dataset
+from swarmocp.dataset.generate import journal_path
+from tests.conftest import two_region_value
+
+
+def _md5(p: Path) -> str:
+    return hashlib.md5(p.read_bytes()).hexdigest()
+
+
+def test_two_region_dataset_content(tmp_path):
+    out = tmp_path / "two"
+    s = generate_dataset(so.get_case("two-region"), out, n=16, seed=3, workers=1,
+                         progress=False)
+    assert out.exists() and not journal_path(out).exists()  # used exactly as given
+    assert s["n"] == 16 and s["certified"] == 16 and s["failed_by_status"] == {}
+    ds = load_dataset(out)
+    assert ds.complete and ds.n == 16
+    V = two_region_value(ds.x1_0[:, 0], ds.x2_0[:, 0])
+    np.testing.assert_allclose(ds.payoffs[:, 0], V, atol=1e-6)
+    np.testing.assert_allclose(ds.payoffs[:, 1], V, atol=1e-6)
+    game = ds.game
+    assert game == so.get_case("two-region")
+    for i in range(ds.n):
+        sched = ds.schedule(i)
+        tr = so.simulate(game, sched, ds.x1_0[i], ds.x2_0[i])
+        np.testing.assert_allclose(tr.payoffs, ds.payoffs[i], atol=1e-8)
+        np.testing.assert_allclose(ds.x1[i, -1], tr.x1[-1], atol=1e-12)
+        # Terminal costates are the payoff gradients.
+        g1, g2 = game.algebra.own_payoff_gradients(ds.x1[i, -1], ds.x2[i, -1])
+        np.testing.assert_allclose(ds.lam1[i, -1], g1, atol=1e-12)
+        np.testing.assert_allclose(ds.lam2[i, -1], g2, atol=1e-12)
+    pts = ds.points
+    assert pts["x1"].shape == (16 * 101, 2)
+    np.testing.assert_allclose(pts["V1"], np.repeat(ds.payoffs[:, 0], 101))
+    np.testing.assert_allclose(pts["t"] + pts["tau"], game.horizon)
+    assert ds.meta["seed"] == 3 and ds.meta["sampler"] == "dirichlet"
+
+
+def test_one_and_two_workers_and_dask_give_identical_datasets(tmp_path):
+    game = so.get_case("four-region")
+    a, b, c = tmp_path / "w1.h5", tmp_path / "w2.h5", tmp_path / "dask.h5"
+    generate_dataset(game, a, n=10, seed=1, workers=1, progress=False)
+    generate_dataset(game, b, n=10, seed=1, workers=2, chunk_size=2, progress=False)
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        generate_dataset(game, c, n=10, seed=1, scheduler=cluster.scheduler_address,
+                         chunk_size=3, progress=False)
+    da, db, dc = load_dataset(a), load_dataset(b), load_dataset(c)
+    assert da.differences(db) == []
+    assert da.differences(dc) == []
+    assert da.n == 10 and da.done.all()
+
+
+def test_sigkill_mid_run_then_rerun_equals_uninterrupted(tmp_path):
+    ref = tmp_path / "ref.h5"
+    generate_dataset(so.get_case("four-region"), ref, n=30, seed=5, workers=1, progress=False)
+    out = tmp_path / "killed.h5"
+    cmd = [sys.executable, "-m", "swarmocp", "dataset", "--case", "four-region", "-n", "30",
+           "--seed", "5", "--workers", "1", "--out", str(out), "--no-progress",
+           "--checkpoint-s", "0.2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    jdir = journal_path(out)
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if out.exists() and len(list(jdir.glob("chunk-*.npz"))) >= 1:
+            break
+        time.sleep(0.01)
+    assert proc.poll() is None, "generation finished before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    partial = load_dataset(out)  # a readable file after SIGKILL
+    assert 0 < partial.done.sum() < 30
+    assert main(["dataset", "--case", "four-region", "-n", "30", "--seed", "5", "--workers", "1",
+                 "--out", str(out), "--no-progress"]) == 0
+    assert load_dataset(out).differences(load_dataset(ref)) == []
+    assert not jdir.exists()
+
+
+def test_different_parameters_are_refused_and_nothing_is_lost(tmp_path, capsys):
+    out = tmp_path / "d.h5"
+    generate_dataset(so.get_case("two-region"), out, n=4, seed=0, workers=1, progress=False)
+    before = _md5(out)
+    with pytest.raises(ValueError, match=r"different parameters \(seed\); use --overwrite"):
+        generate_dataset(so.get_case("two-region"), out, n=4, seed=1, workers=1, progress=False)
+    assert main(["dataset", "--case", "two-region", "--alpha", "2", "-n", "4", "--out", str(out),
+                 "--workers", "1", "--no-progress"]) == 2
+    assert "different parameters (game_toml)" in capsys.readouterr().err
+    assert _md5(out) == before
+    # Rerunning the same finished command resumes with nothing to do.
+    s = generate_dataset(so.get_case("two-region"), out, n=4, seed=0, workers=1, progress=False)
+    assert s["resumed"] == 4
+    s = generate_dataset(so.get_case("two-region"), out, n=4, seed=1, workers=1, progress=False,
+                         overwrite=True)
+    assert load_dataset(out).meta["seed"] == 1 and s["resumed"] == 0
+
+
+def test_foreign_files_are_refused(tmp_path):
+    junk = tmp_path / "notes.txt"
+    junk.write_text("my notes")
+    with pytest.raises(ValueError, match="not a readable HDF5 file"):
+        generate_dataset(so.get_case("two-region"), junk, n=2, workers=1, progress=False)
+    assert junk.read_text() == "my notes"
+    other = tmp_path / "other.h5"
+    with h5py.File(other, "w") as f:
+        f["data"] = np.arange(3)
+    with pytest.raises(ValueError, match="not a swarmocp ground-truth dataset"):
+        generate_dataset(so.get_case("two-region"), other, n=2, workers=1, progress=False)
+    with pytest.raises(ValueError, match="does not exist"):
+        generate_dataset(so.get_case("two-region"), tmp_path / "no" / "d.h5", n=2,
+                         progress=False)
+    with pytest.raises(ValueError, match="`n` must be a positive integer; got 0"):
+        generate_dataset(so.get_case("two-region"), tmp_path / "d.h5", n=0, progress=False)
+
+
+def test_cli_json_summary(tmp_path, capsys):
+    out = tmp_path / "cli.h5"
+    assert main(["dataset", "--case", "two-region", "-n", "6", "--seed", "2", "--out", str(out),
+                 "--workers", "1", "--json", "--sampler", "lhs"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    for key in ("n", "succeeded", "certified", "failed_by_status", "mean_payoffs",
+                "median_solve_s", "wall_s", "samples_per_s"):
+        assert key in s
+    assert s["n"] == 6 and s["certified"] == 6
+    assert load_dataset(out).meta["sampler"] == "lhs"
+    assert main(["dataset", "--case", "two-region", "-n", "2", "--out", str(out),
+                 "--options", "[1]"]) == 2
+
+
+def test_plain_h5py_reading(tmp_path):
+    """The snippet of docs/dataset.md, without importing swarmocp's loader."""
+    out = tmp_path / "four.h5"
+    generate_dataset(so.get_case("four-region"), out, n=4, seed=0, workers=1, progress=False)
+    with h5py.File(out, "r") as f:
+        game_toml = f.attrs["game_toml"]
+        names = json.loads(f.attrs["status_names"])
+        ok = f["samples/certified"][:]
+        J = f["samples/payoffs"][:][ok]
+        t = f["trajectories/t"][:]
+        x1 = f["trajectories/x1"][:][ok]
+        msgs = f["samples/message"].asstr()[:]
+    assert "[graph]" in game_toml and names["0"] == "CERTIFIED_PURE"
+    assert J.shape == (ok.sum(), 2) and t.shape == (101,)
+    assert x1.shape == (ok.sum(), 101, 4)
+    np.testing.assert_allclose(x1.sum(-1), 1.0, atol=1e-12)
+    assert len(msgs) == 4
