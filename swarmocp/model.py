@@ -47,6 +47,9 @@ class NumpyOps:
     def const(self, a: np.ndarray) -> np.ndarray:
         return np.asarray(a, dtype=float)
 
+    def row(self, a: np.ndarray) -> np.ndarray:
+        return np.asarray(a, dtype=float)  # (E,) broadcasts over any batch, keeps (E,) inputs
+
     def exp(self, a: np.ndarray) -> np.ndarray:
         return np.exp(a)
 
@@ -83,9 +86,12 @@ class GameAlgebra:
         self.S = ops.const(g.source_matrix)  # (E, M)
         self.D = ops.const(g.incidence)  # (M, E): lam @ D = D^T lam
         self.D_T = ops.const(g.incidence.T)  # (E, M)
-        self.u_min = ops.const(g.u_min_array[None, :])
-        self.u_max = ops.const(g.u_max_array[None, :])
-        self.u_span = ops.const((g.u_max_array - g.u_min_array)[None, :])
+        # Per-edge bounds as a row: ``(1, E)`` by default (CasADi row vectors, torch
+        # batches); a backend may define ``row`` to keep unbatched shapes (numpy: ``(E,)``).
+        row = getattr(ops, "row", lambda a: ops.const(a[None, :]))
+        self.u_min = row(g.u_min_array)
+        self.u_max = row(g.u_max_array)
+        self.u_span = row(g.u_max_array - g.u_min_array)
 
     # ---------------------------------------------------------------- dynamics
     def edge_flux(self, x: Any, u: Any) -> Any:

@@ -14,7 +14,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["CombinedPolicy", "FeedbackPolicy", "OpenLoopSchedule", "Policy"]
+__all__ = ["CombinedPolicy", "FeedbackPolicy", "OpenLoopSchedule", "Policy", "ScheduleBank"]
 
 
 @runtime_checkable
@@ -111,3 +111,29 @@ class CombinedPolicy:
 
     def control(self, t: float, x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self.policy1.control(t, x1, x2)[0], self.policy2.control(t, x1, x2)[1]
+
+
+class ScheduleBank:
+    """One open-loop schedule per initial state, for batched rollouts.
+
+    Row ``k`` of a batch ``x1`` of shape ``(n, M)`` plays ``schedules[k]``
+    (e.g. the certified equilibria of a dataset replayed through the feedback
+    simulator). Rows without a schedule (``None``) hold ``u_min``.
+    """
+
+    def __init__(self, schedules: list[OpenLoopSchedule | None], u_min: np.ndarray) -> None:
+        self.schedules = list(schedules)
+        self.u_min = np.asarray(u_min, dtype=float)
+
+    def control(self, t: float, x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x1 = np.asarray(x1)
+        if x1.ndim != 2 or x1.shape[0] != len(self.schedules):
+            raise ValueError(f"ScheduleBank needs a batch of {len(self.schedules)} states; got "
+                             f"shape {x1.shape}")
+        u1 = np.tile(self.u_min, (len(self.schedules), 1))
+        u2 = u1.copy()
+        for k, s in enumerate(self.schedules):
+            if s is not None:
+                i = s.interval(t)
+                u1[k], u2[k] = s.u1[i], s.u2[i]
+        return u1, u2

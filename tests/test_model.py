@@ -151,3 +151,15 @@ def test_pmp_rhs_jacobian_matches_finite_differences(four_region):
     u2 = np.asarray(sym.smoothed_control(y[M:2 * M], y[3 * M:], k)).ravel()
     np.testing.assert_allclose(np.asarray(sym.pmp_rhs(y, k)), np.asarray(sym.joint_rhs(y, u1, u2)),
                                atol=1e-14)
+
+
+def test_numpy_laws_keep_unbatched_and_batched_shapes(four_region):
+    alg = four_region.algebra
+    x = np.array([0.1, 0.2, 0.3, 0.4])
+    lam = np.array([0.3, -0.1, 0.2, 0.0])
+    sigma = alg.switching(x, lam)
+    assert sigma.shape == (4,)
+    assert alg.bang_bang(sigma).shape == (4,)
+    assert alg.smoothed(sigma, 10.0).shape == (4,)
+    X = np.tile(x, (3, 1))
+    assert alg.bang_bang(alg.switching(X, np.tile(lam, (3, 1)))).shape == (3, 4)

@@ -1,0 +1,189 @@
+"""Render ``report.md`` and a self-contained ``report.html`` from ``metrics.json`` alone.
+
+Nothing here computes: every number shown is read from the metrics dictionary,
+so the report and ``metrics.json`` cannot disagree. The paper's numbers are
+shown only in rows labelled as the paper's.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from pathlib import Path
+from typing import Any
+
+__all__ = ["render_report"]
+
+
+def _fmt(v: Any, nd: int = 4) -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return f"{v:.{nd}f}" if abs(v) >= 1e-3 or v == 0 else f"{v:.2e}"
+    if isinstance(v, list | tuple):
+        return " / ".join(_fmt(x, nd) for x in v)
+    return str(v)
+
+
+def _blocks(m: dict[str, Any]) -> list[tuple[str, Any]]:
+    """The report as a list of (kind, content): heading, text, table, image."""
+    case = m["case"]
+    g = m["game"]
+    gt = m["ground_truth"]
+    B: list[tuple[str, Any]] = [
+        ("h1", f"swarmocp validation report: {case}"),
+        ("text", f"Game: {g['n_vertices']} regions, {g['n_edges']} edges, horizon T = "
+                 f"{_fmt(g['horizon'], 3)}, temperature alpha = {_fmt(g['alpha'], 3)}. "
+                 f"Every method is played from the same certified initial states with one "
+                 f"simulator: {m['simulator']['method']}, step dt = {m['simulator']['dt']}. "
+                 f"Ground truth: certified open-loop Nash equilibria (dataset {m['dataset']})."),
+    ]
+    if m.get("budgets"):
+        B.append(("text", "Budgets used in this run: " + "; ".join(
+            f"{k}: {_fmt(v)}" for k, v in m["budgets"].items())))
+    B.append(("h2", "Table I: payoffs against certified ground truth"))
+    fails = ", ".join(f"{k}: {v}" for k, v in gt["failures"].items()) or "none"
+    B.append(("text", f"Ground truth: {gt['n']} states, {gt['certified']} certified "
+                      f"({gt['pure']} pure, {gt['mixed']} mixed), failures: {fails}; "
+                      f"{gt['states_used']} certified states used below; largest certified "
+                      f"Nash gap {_fmt(gt['nash_gap_max'])}."))
+    rows = [["ground truth (open-loop Nash)", _fmt(gt["mean_payoffs"][0]),
+             _fmt(gt["mean_payoffs"][1]), "", "", "0 (certified)", "", str(gt["states_used"])]]
+    for name, r in m["methods"].items():
+        rows.append([name, _fmt(r["mean_payoffs"][0]), _fmt(r["mean_payoffs"][1]),
+                     _fmt(r["payoff_gap"][0]), _fmt(r["payoff_gap"][1]),
+                     f"{_fmt(r['nash_gap_mean'])} / {_fmt(r['nash_gap_max'])} "
+                     f"(n={r['nash_gap_n']})",
+                     _fmt(r.get("value_error_mean")), str(r["n"])])
+    paper = m.get("paper") or {}
+    if paper.get("mean_payoffs"):
+        for meth in ("PINN", "Nash-DQN"):
+            if paper.get(meth):
+                rows.append([f"paper: {meth}", _fmt(paper["mean_payoffs"][0], 3),
+                             _fmt(paper["mean_payoffs"][1], 3), _fmt(paper[meth][0], 4),
+                             _fmt(paper[meth][1], 4), "not measured", "", "paper"])
+    B.append(("table", (["method", "mean V1", "mean V2", "mean V̂1 − V1", "mean V̂2 − V2",
+                         "Nash gap mean / max", "mean abs(V_NN(z0,0) − V) (P1 / P2)", "states"],
+                        rows)))
+    if paper.get("note"):
+        B.append(("text", f"Paper note: {paper['note']}; the paper's BVP converged on "
+                          f"{paper.get('bvp_converged')} states."))
+    B.append(("text", "Nash gap: max over players of (best response − payoff) of the realized "
+                      "controls judged as open-loop strategies; a lower bound on the true "
+                      "exploitability."))
+    figs = m.get("figures", {})
+    if "fig2" in figs:
+        B.append(("h2", "Fig. 2: value error at the initial time"))
+        B.append(("image", (figs["fig2"], f"{case}: |V_NN(z0,0) − V_i| per player")))
+    B.append(("h2", "Figs. 4-5: densities over time"))
+    st = m.get("figure_states", {})
+    B.append(("text", f"Initial states (dataset indices {st.get('indices')})."))
+    for key, fn in figs.items():
+        if key.startswith("densities/"):
+            B.append(("image", (fn, f"{case}: densities, {key.split('/', 1)[1]}")))
+    B.append(("h2", "Figs. 6 and 8: final distributions"))
+    B.append(("text", "▲ marks the regions where a swarm holds more mass than the other."))
+    for key, fn in figs.items():
+        if key.startswith("final/"):
+            B.append(("image", (fn, f"{case}: final distributions, {key.split('/', 1)[1]}")))
+    gb = m.get("guided_bvp", {})
+    B.append(("h2", "Policy-guided BVP study"))
+    if "skipped" in gb:
+        B.append(("text", f"Not run: {gb['skipped']}."))
+    else:
+        B.append(("table", (["guide", "trajectories", "converged to the guide's equilibrium",
+                             "converged to another", "not certified", "paper"],
+                            [[gb["method"], str(gb["n"]), str(gb["same_equilibrium"]),
+                              str(gb["other_equilibrium"]), str(gb["failed"]), gb["paper"]]])))
+        B.append(("text", f"Same equilibrium: payoffs within {gb['tolerance']['payoff']} and "
+                          f"final states within L1 {gb['tolerance']['final_state_l1']}."))
+    tp = m.get("temperature", {})
+    B.append(("h2", "Temperature study (Fig. 7)"))
+    B.append(("text", f"Final distributions of the same initial states at alpha = "
+                      f"{_fmt(tp.get('alphas'), 3)}; the hot open-loop solves were certified: "
+                      f"{tp.get('open_loop_certified_hot')}."))
+    if "fig7" in figs:
+        B.append(("image", (figs["fig7"], f"{case}: final distributions by temperature")))
+    B.append(("h2", "Open-loop vs feedback"))
+    rows = []
+    for name, r in m.get("open_loop_vs_feedback", {}).items():
+        rows.append([name, str(r["n"]), _fmt(r["mean_payoffs_open_loop"]),
+                     _fmt(r["mean_payoffs_feedback"]), _fmt(r["mean_final_l1_distance"]),
+                     f"{_fmt(r['feedback_gap_lower_bound_mean'])} / "
+                     f"{_fmt(r['feedback_gap_lower_bound_max'])}"])
+    B.append(("table", (["method", "states", "open-loop mean J1 / J2",
+                         "feedback mean V̂1 / V̂2", "mean L1 distance of final states",
+                         "feedback Nash gap, lower bound (mean / max)"], rows)))
+    if m.get("open_loop_vs_feedback"):
+        B.append(("text", "Feedback Nash gap " + next(iter(
+            m["open_loop_vs_feedback"].values()))["label"] + "."))
+    for key, fn in figs.items():
+        if key.startswith("olfb/"):
+            B.append(("image", (fn, f"{case}: open loop vs feedback, {key.split('/', 1)[1]}")))
+    B.append(("text", f"Report computed in {_fmt(m.get('wall_s'), 1)} s."))
+    return B
+
+
+def _md(blocks: list[tuple[str, Any]]) -> str:
+    out = []
+    for kind, c in blocks:
+        if kind == "h1":
+            out.append(f"# {c}\n")
+        elif kind == "h2":
+            out.append(f"## {c}\n")
+        elif kind == "text":
+            out.append(f"{c}\n")
+        elif kind == "table":
+            head, rows = c
+            out.append("| " + " | ".join(head) + " |")
+            out.append("|" + "---|" * len(head))
+            out.extend("| " + " | ".join(r) + " |" for r in rows)
+            out.append("")
+        elif kind == "image":
+            fn, alt = c
+            out.append(f"![{alt}]({fn})\n")
+    return "\n".join(out) + "\n"
+
+
+def _html(blocks: list[tuple[str, Any]], out_dir: Path) -> str:
+    e = html.escape
+    body = []
+    for kind, c in blocks:
+        if kind in ("h1", "h2"):
+            body.append(f"<{kind}>{e(c)}</{kind}>")
+        elif kind == "text":
+            body.append(f"<p>{e(c)}</p>")
+        elif kind == "table":
+            head, rows = c
+            body.append("<table><thead><tr>" + "".join(f"<th>{e(h)}</th>" for h in head)
+                        + "</tr></thead><tbody>"
+                        + "".join("<tr>" + "".join(f"<td>{e(x)}</td>" for x in r) + "</tr>"
+                                  for r in rows) + "</tbody></table>")
+        elif kind == "image":
+            fn, alt = c
+            data = base64.b64encode((out_dir / fn).read_bytes()).decode()
+            body.append(f'<figure><img src="data:image/png;base64,{data}" alt="{e(alt)}">'
+                        f"<figcaption>{e(alt)} ({e(fn)})</figcaption></figure>")
+    title = e(blocks[0][1])
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}"
+             "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #999;"
+             "padding:4px 8px;text-align:right}th{background:#eee}td:first-child{text-align:left}"
+             "img{max-width:100%}figcaption{font-size:90%;color:#444}")
+    return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{title}"
+            f"</title><style>{style}</style></head><body>\n" + "\n".join(body)
+            + "\n</body></html>\n")
+
+
+def render_report(metrics: dict[str, Any], out_dir: str | Path) -> tuple[Path, Path]:
+    """Write ``report.md`` (images beside it) and ``report.html`` (images embedded)."""
+    out = Path(out_dir)
+    blocks = _blocks(metrics)
+    md = out / "report.md"
+    md.write_text(_md(blocks), encoding="utf-8")
+    page = out / "report.html"
+    page.write_text(_html(blocks, out), encoding="utf-8")
+    return md, page

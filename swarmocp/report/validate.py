@@ -1,0 +1,325 @@
+"""Validate methods against certified ground truth: metrics, figures, and the report files.
+
+Every method is played from the dataset's certified initial states with the
+same simulator (:func:`swarmocp.evaluate.evaluate_policy`), compared with the
+certified open-loop equilibria, and judged by the same best response. All
+numbers go to ``metrics.json`` first; ``report.md`` and ``report.html`` are
+rendered from that dictionary alone (:mod:`swarmocp.report.render`).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..dataset import GroundTruthDataset, load_dataset
+from ..evaluate import evaluate_policy
+from ..game import SwarmGame
+from ..policy import CombinedPolicy, OpenLoopSchedule, Policy, ScheduleBank
+from ..simulate import simulate
+from . import figures
+from .render import render_report
+
+__all__ = ["PAPER_REFERENCE", "validate"]
+
+#: The paper's Table I and related numbers (DESIGN.md §5), labelled as the paper's.
+PAPER_REFERENCE: dict[str, dict[str, Any]] = {
+    "two-region": {"mean_payoffs": [0.697, 0.697], "PINN": [-0.011, -0.012],
+                   "Nash-DQN": [-0.162, -0.281], "bvp_converged": "150/150"},
+    "four-region": {"mean_payoffs": [0.150, 0.147], "PINN": [0.0001, -0.002],
+                    "Nash-DQN": None, "bvp_converged": "139/150",
+                    "note": "the paper's four-region row most likely used alpha = 0.5"},
+    "ten-region": {"mean_payoffs": None, "PINN": None, "Nash-DQN": None,
+                   "bvp_converged": "intractable"},
+}
+
+
+def _nan_list(a: np.ndarray) -> list[float | None]:
+    return [None if not math.isfinite(float(v)) else float(v) for v in np.ravel(a)]
+
+
+def _f(v: Any) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _figure_states(ds: GroundTruthDataset, idx: np.ndarray, k: int) -> np.ndarray:
+    """``k`` certified states spread over the dataset (deterministic)."""
+    if idx.size <= k:
+        return idx
+    return idx[np.round(np.linspace(0, idx.size - 1, k)).astype(int)]
+
+
+def _feedback_gap_lower_bound(game: SwarmGame, policy: Policy, x1: np.ndarray, x2: np.ndarray,
+                              payoffs: np.ndarray, candidates: list[tuple[OpenLoopSchedule, ...]],
+                              dt: float) -> np.ndarray:
+    """Each player's best gain found by deviating (open loop) against the feedback opponent.
+
+    ``candidates[s]`` lists schedules whose player-``i`` slot is a deviation for
+    state ``s``; the opponent keeps reacting with ``policy``. Returns ``(S, 2)``
+    gains, a lower bound on the feedback Nash gap (only these deviations are tried).
+    """
+    S = x1.shape[0]
+    gains = np.zeros((S, 2))
+    for s in range(S):
+        for i in (0, 1):
+            best = payoffs[s, i]
+            for sched in candidates[s]:
+                pol = (CombinedPolicy(sched, policy) if i == 0 else CombinedPolicy(policy, sched))
+                v = simulate(game, pol, x1[s], x2[s], dt=dt).payoffs[i]
+                best = max(best, float(v))
+            gains[s, i] = best - payoffs[s, i]
+    return gains
+
+
+def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy],
+             out_dir: str | Path, *, dt: float = 0.005, n_states: int | None = None,
+             n_gap: int | None = None, n_figure_states: int = 4, n_guided: int = 20,
+             guided_method: str | None = None,
+             temperature_methods: dict[str, tuple[SwarmGame, Policy]] | None = None,
+             temperature_alpha: float = 20.0, open_loop_replay: bool = False,
+             budgets: dict[str, Any] | None = None,
+             progress: bool | None = None) -> dict[str, Any]:
+    """Compare ``methods`` with the dataset's certified ground truth and write the report.
+
+    Parameters
+    ----------
+    dataset : path or GroundTruthDataset
+    methods : dict
+        Name -> policy (``control(t, x1, x2)``). A policy with a ``value(t, x1, x2)``
+        method (the PINN) also enters Fig. 2.
+    out_dir : path
+        Receives ``report.html``, ``report.md``, ``metrics.json``, ``per_state.csv``
+        and the PNG figures.
+    dt : float
+        Step of the closed-loop simulator (``zoh``: control held over each step).
+    n_states : int, optional
+        Use only the first ``n_states`` certified states (default all).
+    n_gap : int, optional
+        Compute Nash gaps (and the open-loop vs feedback study) on the first
+        ``n_gap`` of them (default all; gaps cost a best response each).
+    n_guided : int
+        Closed-loop trajectories of ``guided_method`` given to the BVP solver as guesses.
+    guided_method : str, optional
+        Which method's trajectories guide the BVP study (default: the first with a value).
+    temperature_methods : dict, optional
+        Label -> (game at another temperature, policy) for the temperature study
+        (e.g. a PINN trained at alpha = 20); the certified open-loop equilibria at
+        ``alpha`` = the dataset's and ``temperature_alpha`` are always shown.
+    open_loop_replay : bool
+        Add the method "open-loop replay": the certified schedules played through the
+        same feedback simulator (shows the simulator's discretization error).
+    budgets : dict, optional
+        Training budgets to state in the report (``swarmocp reproduce`` passes them).
+    """
+    from ..solve import solve_open_loop
+
+    t_start = time.perf_counter()
+    ds = dataset if isinstance(dataset, GroundTruthDataset) else load_dataset(dataset)
+    game = ds.game
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cert = np.flatnonzero(ds.done & ds.certified)
+    if n_states is not None:
+        cert = cert[:n_states]
+    if cert.size == 0:
+        raise ValueError("the dataset has no certified samples to validate against")
+    gap_idx = cert if n_gap is None else cert[:n_gap]
+    methods = dict(methods)
+    if open_loop_replay:
+        methods["open-loop replay"] = ScheduleBank([ds.schedule(int(i)) for i in cert],
+                                                   game.graph.u_min_array)
+    X1, X2, Vt = ds.x1_0[cert], ds.x2_0[cert], ds.payoffs[cert]
+    M = game.n_vertices
+    fails: dict[str, int] = {}
+    from ..result import Status
+
+    for s in ds.status[ds.done & ~ds.certified]:
+        fails[Status(int(s)).name] = fails.get(Status(int(s)).name, 0) + 1
+    metrics: dict[str, Any] = {
+        "case": game.name,
+        "game": {"alpha": game.alpha, "horizon": game.horizon, "n_vertices": M,
+                 "n_edges": game.n_edges, "toml": game.to_toml()},
+        "dataset": str(dataset) if not isinstance(dataset, GroundTruthDataset) else "<memory>",
+        "simulator": {"dt": dt, "method": "zoh (control held over each step, exact flow)"},
+        "budgets": budgets or {},
+        "ground_truth": {
+            "n": int(ds.n), "certified": int((ds.done & ds.certified).sum()),
+            "pure": int((ds.done & ds.certified & (ds.equilibrium == "pure")).sum()),
+            "mixed": int((ds.done & ds.certified & (ds.equilibrium == "mixed")).sum()),
+            "failures": fails, "mean_payoffs": _nan_list(ds.payoffs[cert].mean(0)),
+            "nash_gap_max": _f(np.nanmax(ds.nash_gap[cert])),
+            "states_used": int(cert.size),
+        },
+        "paper": PAPER_REFERENCE.get(game.name, {}),
+        "methods": {},
+        "figures": {},
+    }
+    fig_idx = _figure_states(ds, cert, n_figure_states)
+    metrics["figure_states"] = {
+        "indices": fig_idx.tolist(), "x1_0": ds.x1_0[fig_idx].tolist(),
+        "x2_0": ds.x2_0[fig_idx].tolist()}
+    per_state_rows: list[list[Any]] = []
+    value_errors: dict[str, np.ndarray] = {}
+    evals = {}
+    for name, policy in methods.items():
+        ev = evaluate_policy(game, policy, X1, X2, dt=dt, nash_gaps=True,
+                             gap_indices=np.arange(gap_idx.size), progress=progress)
+        evals[name] = ev
+        gaps = ev.nash_gap
+        diff = ev.payoffs - Vt
+        m: dict[str, Any] = {
+            "n": int(cert.size), "payoff_gap": _nan_list(diff.mean(0)),
+            "payoff_gap_abs_mean": _nan_list(np.abs(diff).mean(0)),
+            "mean_payoffs": _nan_list(ev.payoffs.mean(0)),
+            "nash_gap_mean": _f(np.nanmean(gaps)), "nash_gap_max": _f(np.nanmax(gaps)),
+            "nash_gap_n": int(gap_idx.size), "rollout_s": ev.rollout_s, "nash_gap_s": ev.gap_s,
+        }
+        if hasattr(policy, "value"):
+            vnn = np.asarray(policy.value(0.0, X1, X2), float)
+            value_errors[name] = np.abs(vnn - Vt)
+            m["value_error_mean"] = _nan_list(value_errors[name].mean(0))
+            m["value_error_vs_closed_loop_mean"] = _nan_list(np.abs(vnn - ev.payoffs).mean(0))
+        metrics["methods"][name] = m
+        for k, i in enumerate(cert):
+            per_state_rows.append([name, *ds.x1_0[i], *ds.x2_0[i], ev.payoffs[k, 0],
+                                   ev.payoffs[k, 1], Vt[k, 0], Vt[k, 1], gaps[k]])
+        # Figs. 4-5 and 6/8 for this method.
+        sel = np.searchsorted(cert, fig_idx)
+        tr = ev.trajectory
+        key = name.lower().replace(" ", "-")
+        figures.density_figure(tr.times, tr.x1[sel], tr.x2[sel], game.name, name,
+                               out / f"fig4-5_densities_{key}.png")
+        figures.final_distribution_figure(tr.x1[sel, -1], tr.x2[sel, -1], game.name, name,
+                                          out / f"fig6-8_final_{key}.png")
+        metrics["figures"][f"densities/{name}"] = f"fig4-5_densities_{key}.png"
+        metrics["figures"][f"final/{name}"] = f"fig6-8_final_{key}.png"
+    # Ground truth's own figures (the certified open-loop equilibria on the stored grid).
+    figures.density_figure(ds.t, ds.x1[fig_idx], ds.x2[fig_idx], game.name,
+                           "certified open-loop Nash", out / "fig4-5_densities_ground-truth.png")
+    figures.final_distribution_figure(ds.x1[fig_idx, -1], ds.x2[fig_idx, -1], game.name,
+                                      "certified open-loop Nash",
+                                      out / "fig6-8_final_ground-truth.png")
+    metrics["figures"]["densities/ground truth"] = "fig4-5_densities_ground-truth.png"
+    metrics["figures"]["final/ground truth"] = "fig6-8_final_ground-truth.png"
+    if value_errors:
+        figures.value_error_figure(value_errors, game.name, out / "fig2_value_error.png")
+        metrics["figures"]["fig2"] = "fig2_value_error.png"
+
+    # Open loop vs feedback, with a feedback Nash-gap lower bound.
+    olfb: dict[str, Any] = {}
+    for name, policy in methods.items():
+        if isinstance(policy, ScheduleBank):
+            continue  # an open-loop replay has no feedback to compare
+        ev = evals[name]
+        k = gap_idx.size
+        cands = []
+        for i in gap_idx:
+            sch = ds.schedule(int(i))
+            cands.append([sch] if sch is not None else [])
+        # Also the open-loop best response to the realized opponent final state.
+        from ..bestresponse import best_response
+
+        for s, i in enumerate(gap_idx):
+            y1, y2 = ev.trajectory.x1[s, -1], ev.trajectory.x2[s, -1]
+            r1 = best_response(game, 1, ds.x1_0[i], y2)
+            r2 = best_response(game, 2, ds.x2_0[i], y1)
+            cands[s].append(OpenLoopSchedule(times=r1.times, u1=r1.controls, u2=r1.controls))
+            cands[s].append(OpenLoopSchedule(times=r2.times, u1=r2.controls, u2=r2.controls))
+        lb = _feedback_gap_lower_bound(game, policy, ds.x1_0[gap_idx], ds.x2_0[gap_idx],
+                                       ev.payoffs[:k], cands, dt)
+        ol = Vt[:k]
+        fbp = ev.payoffs[:k]
+        l1 = np.abs(ev.trajectory.x1[:k, -1] - ds.x1[gap_idx, -1]).sum(-1) + np.abs(
+            ev.trajectory.x2[:k, -1] - ds.x2[gap_idx, -1]).sum(-1)
+        olfb[name] = {
+            "n": int(k), "mean_payoffs_open_loop": _nan_list(ol.mean(0)),
+            "mean_payoffs_feedback": _nan_list(fbp.mean(0)),
+            "mean_final_l1_distance": _f(l1.mean()),
+            "feedback_gap_lower_bound_mean": _f(lb.max(1).mean()),
+            "feedback_gap_lower_bound_max": _f(lb.max()),
+            "label": "lower bound: best of the tried open-loop deviations (the certified "
+                     "open-loop strategy and open-loop best responses) while the opponent "
+                     "keeps its feedback policy",
+        }
+        key = name.lower().replace(" ", "-")
+        figures.open_loop_feedback_figure(ol, fbp, game.name, name,
+                                          out / f"open_loop_vs_feedback_{key}.png")
+        metrics["figures"][f"olfb/{name}"] = f"open_loop_vs_feedback_{key}.png"
+    metrics["open_loop_vs_feedback"] = olfb
+
+    # Policy-guided BVP study: closed-loop trajectories as initial guesses.
+    gm = guided_method or next((n for n, p in methods.items() if hasattr(p, "value")),
+                               next(iter(methods), None))
+    guided: dict[str, Any] = {"method": gm}
+    if gm is None:
+        guided["skipped"] = "no method given"
+    else:
+        ev = evals[gm]
+        k = min(n_guided, cert.size)
+        same = other = failed = 0
+        tol = 1e-3
+        for s in range(k):
+            tr = ev.trajectory[s]
+            res = solve_open_loop(game, X1[s], X2[s], guesses=[tr.schedule()])
+            if not res.success:
+                failed += 1
+            elif np.abs(np.asarray(res.payoffs) - ev.payoffs[s]).max() <= tol and np.abs(
+                    res.x1[-1] - tr.x1[-1]).sum() + np.abs(res.x2[-1] - tr.x2[-1]).sum() <= 0.05:
+                same += 1
+            else:
+                other += 1
+        guided.update(n=int(k), same_equilibrium=same, other_equilibrium=other, failed=failed,
+                      tolerance={"payoff": tol, "final_state_l1": 0.05},
+                      paper="97 of 100 converged to the PINN's equilibrium")
+    metrics["guided_bvp"] = guided
+
+    # Temperature study (Fig. 7): the same initial states at two temperatures.
+    finals: dict[str, tuple[np.ndarray, np.ndarray]] = {
+        f"open-loop Nash, alpha={game.alpha:g}": (ds.x1[fig_idx, -1], ds.x2[fig_idx, -1])}
+    hot = game.replace(alpha=temperature_alpha)
+    a_list, b_list, ok = [], [], []
+    for i in fig_idx:
+        r = solve_open_loop(hot, ds.x1_0[i], ds.x2_0[i])
+        ok.append(bool(r.success))
+        if r.x1 is not None:
+            a_list.append(r.x1[-1])
+            b_list.append(r.x2[-1])
+        else:
+            a_list.append(np.full(M, np.nan))
+            b_list.append(np.full(M, np.nan))
+    finals[f"open-loop Nash, alpha={temperature_alpha:g}"] = (np.array(a_list), np.array(b_list))
+    temp: dict[str, Any] = {"alphas": [game.alpha, temperature_alpha],
+                            "states": fig_idx.tolist(), "open_loop_certified_hot": ok}
+    for label, (g2, pol) in (temperature_methods or {}).items():
+        tr = simulate(g2, pol, ds.x1_0[fig_idx], ds.x2_0[fig_idx], dt=dt)
+        finals[label] = (tr.x1[:, -1], tr.x2[:, -1])
+    for name, ev in evals.items():
+        sel = np.searchsorted(cert, fig_idx)
+        finals[f"{name}, alpha={game.alpha:g}"] = (ev.trajectory.x1[sel, -1],
+                                                    ev.trajectory.x2[sel, -1])
+    temp["rows"] = {lab: {"x1T": a.tolist(), "x2T": b.tolist()} for lab, (a, b) in finals.items()}
+    figures.temperature_figure(finals, game.name, out / "fig7_temperature.png")
+    metrics["figures"]["fig7"] = "fig7_temperature.png"
+    metrics["temperature"] = temp
+
+    metrics["wall_s"] = time.perf_counter() - t_start
+    with open(out / "per_state.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["method", *[f"x1_{v + 1}" for v in range(M)],
+                    *[f"x2_{v + 1}" for v in range(M)], "V1_hat", "V2_hat", "V1_true",
+                    "V2_true", "nash_gap"])
+        for row in per_state_rows:
+            w.writerow([row[0], *[f"{float(v):.10g}" for v in row[1:]]])
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    render_report(metrics, out)
+    if progress:
+        print(f"report written to {out / 'report.html'}", file=sys.stderr)
+    return metrics
