@@ -14,7 +14,9 @@ from .game import SwarmGame
 from .graph import Graph
 from .model import GameAlgebra, NumpyOps
 from .policy import CombinedPolicy, FeedbackPolicy, OpenLoopSchedule, Policy
+from .result import OpenLoopResult, Status
 from .simulate import Trajectory, costates, propagate, simulate
+from .solve import solve_open_loop
 from .states import sample_states, validate_density
 from .symbolic import SymbolicModel, symbolic
 
@@ -32,8 +34,10 @@ __all__ = [
     "Graph",
     "NashGap",
     "NumpyOps",
+    "OpenLoopResult",
     "OpenLoopSchedule",
     "Policy",
+    "Status",
     "SwarmGame",
     "SymbolicModel",
     "Trajectory",
@@ -46,6 +50,7 @@ __all__ = [
     "propagate",
     "sample_states",
     "simulate",
+    "solve_open_loop",
     "symbolic",
     "validate_density",
 ]

@@ -261,7 +261,8 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
     n_random : int
         Additional starts: extremals of random terminal costates (seeded by ``seed``).
     max_iter : int
-        L-BFGS-B iterations per start.
+        L-BFGS-B iterations per start (0: no local optimization, only the
+        starts and their bang-bang polishing, a cheap lower bound).
     n_polish : int
         Rounds of exact bang-bang polishing after each local solve.
 
@@ -280,6 +281,8 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
         raise ValueError(f"`n_intervals` must be a positive integer; got {n_intervals!r}")
     if isinstance(n_local, bool) or not isinstance(n_local, int) or n_local < 1:
         raise ValueError(f"`n_local` must be a positive integer; got {n_local!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 0:
+        raise ValueError(f"`max_iter` must be a non-negative integer; got {max_iter!r}")
     T = game.horizon
     g = game.graph
     M = game.n_vertices
@@ -301,28 +304,32 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
     rng = np.random.default_rng(seed)
     for _ in range(n_random):
         cands.append(extremal_control(game, rng.normal(size=M)))
-    vals = []
+    vals: list[float] = []
+    polished = []
     for t_s, u_s in cands:
-        vals.append(_value(game, x0, Y, w, t_s, u_s)[0])
-    vals_arr = np.array(vals)
-    # the given starts are always optimized; then the best of the others (distinct values)
+        v, xT = _value(game, x0, Y, w, t_s, u_s)
+        vals.append(v)
+        polished.append(_polish(game, x0, Y, w, t_s, u_s, v, xT, n_polish))
+    pv = np.array([p[0] for p in polished])
+    best = polished[int(np.argmax(pv))]
+    # local optimization from the given starts, then the best distinct polished others
     order = list(range(n_given))
-    for k in np.argsort(-vals_arr, kind="stable"):
+    for k in np.argsort(-pv, kind="stable"):
         if len(order) >= max(n_local, n_given):
             break
-        if k in order or any(abs(vals_arr[k] - vals_arr[j]) < 1e-12 for j in order):
+        if k in order or any(np.max(np.abs(polished[k][3] - polished[j][3])) < 1e-9
+                             for j in order):
             continue
         order.append(int(k))
-    for k in np.argsort(-vals_arr, kind="stable"):  # fill up if values coincide
+    for k in np.argsort(-pv, kind="stable"):  # fill up if final states coincide
         if len(order) >= max(n_local, n_given):
             break
         if k not in order:
             order.append(int(k))
     uniform = np.linspace(0.0, T, n_intervals + 1)
-    best: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
-    local_values = []
-    for k in order:
-        t_s, u_s = cands[k]
+    local_values = [] if max_iter > 0 else [float(pv[k]) for k in order]
+    for k in order if max_iter > 0 else []:
+        _, t_s, u_s, _ = polished[k]
         grid = merge_times(uniform, t_s)
         prob = _GridProblem(game, x0, Y, w, grid)
         u_init = resample(t_s, u_s, grid)
@@ -336,14 +343,12 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
         except (ValueError, FloatingPointError, np.linalg.LinAlgError):
             u_opt = u_init
         v_opt, x_opt = _value(game, x0, Y, w, grid, u_opt)
-        v_init, x_init = _value(game, x0, Y, w, grid, u_init)
-        if not np.isfinite(v_opt) or v_init > v_opt:
-            u_opt, v_opt, x_opt = u_init, v_init, x_init
+        if not np.isfinite(v_opt) or polished[k][0] > v_opt:
+            v_opt, grid, u_opt, x_opt = polished[k]
         cand = _polish(game, x0, Y, w, grid, u_opt, v_opt, x_opt, n_polish)
         local_values.append(cand[0])
-        if best is None or cand[0] > best[0]:
+        if cand[0] > best[0]:
             best = cand
-    assert best is not None
     val, times, u, xT = best
     times, u = compress(times, u)
     return BestResponse(player=player, payoff=float(val), times=times, controls=u,

@@ -56,14 +56,18 @@ class OpenLoopResult:
     nash_gap : float
         ``max_i (BR_i - J_i)`` of the returned strategies (NaN if not computed).
     schedule : OpenLoopSchedule or None
-        The pure equilibrium's controls (``t`` length K+1, ``u1``, ``u2`` K x E).
+        The pure equilibrium's controls (``t`` length K+1, ``u1``, ``u2`` K x E),
+        one interval per bang-bang arc; re-simulating it with
+        :func:`swarmocp.simulate` reproduces ``payoffs`` to 1e-8.
     times, x1, x2, lam1, lam2, u1, u2 : ndarray or None
-        Trajectory of the (pure) equilibrium on ``times`` (K+1 points;
-        controls per interval, K rows).
+        Trajectory of the (pure) equilibrium on ``times`` (the schedule's
+        boundaries merged with ``output_points`` uniform points; controls per
+        interval, K rows; costates exact for the piecewise-constant controls).
     switching_times : list of list of ndarray
         ``switching_times[i][e]``: times where player ``i+1``'s control on edge ``e`` switches.
     strategies1, strategies2 : list of ndarray
-        Mixed equilibrium support: control arrays (K x E) on ``times``.
+        Mixed equilibrium support: control arrays (K x E) on ``schedule.times``
+        (``schedule`` then holds the most probable pure pair).
     probabilities1, probabilities2 : ndarray
         Mixed equilibrium probabilities.
     alternatives : list of OpenLoopResult

@@ -38,6 +38,7 @@ __all__ = [
 ]
 
 _TAYLOR_ORDER = 12
+_ROOT_ORDER = 16
 
 
 def expm_batch(A: np.ndarray) -> np.ndarray:
@@ -118,17 +119,41 @@ def compress(times: np.ndarray, u: np.ndarray, tol: float = 1e-14) -> tuple[np.n
     return new_t, u[keep]
 
 
+_POWERS: dict[tuple, np.ndarray] = {}
+_POWERS_MAX = 4096
+
+
+def _powers(game: SwarmGame, pat: np.ndarray, delta: float, n: int) -> np.ndarray:
+    """``expm(j delta A(u)^T)`` for ``j = 1..n`` (cached per game and bang-bang pattern)."""
+    key = (game, pat.tobytes(), delta, n)
+    out = _POWERS.get(key)
+    if out is None:
+        g = game.graph
+        AT = g.generator(np.where(pat, g.u_max_array, g.u_min_array)).T
+        Q = expm_batch(AT * delta)
+        out = np.empty((n, *Q.shape))
+        out[0] = Q
+        for j in range(1, n):
+            out[j] = out[j - 1] @ Q
+        if len(_POWERS) >= _POWERS_MAX:
+            _POWERS.clear()
+        _POWERS[key] = out
+    return out
+
+
 def extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
                      max_switches: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The bang-bang control maximizing ``c . x(T)``, with exact switching times.
 
     Integrates ``dlam/dt = -A(u(lam))^T lam``, ``lam(T) = c``, backward with
     the hard law ``u_e = u_max_e`` if ``lam_t(e) > lam_s(e)`` else ``u_min_e``
-    (ties take ``u_min``). Steps of ``T / n_steps`` detect sign changes of
-    ``lam_t - lam_s``; each switching time is then located by Brent's method on
-    the exact flow (to ~1e-14). Two switches of one edge within a single step
-    would be missed; the control returned is admissible regardless, and callers
-    evaluate it exactly.
+    (ties: the backward derivative decides, then the current arc is kept).
+    Sign changes of ``lam_t - lam_s`` are detected on steps of ``T / n_steps``
+    (evaluated at once from cached powers of the step's exact flow); each
+    switching time is then located by Brent's method on the exact flow (to
+    ~1e-15 T). Two switches of one edge within a single step would be missed;
+    the control returned is admissible regardless, and callers evaluate it
+    exactly.
 
     Parameters
     ----------
@@ -150,70 +175,73 @@ def extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
     lam = np.asarray(c, dtype=float).copy()
     scale = max(float(np.max(np.abs(lam @ D))), 1e-300)
     tie = 1e-13 * scale
+    # steps short enough for the root polynomials: delta |A(u)|_1 <= 1/4
+    rate = float(np.max(np.abs(g.generator(hi)).sum(axis=0)))
+    n_steps = max(n_steps, int(np.ceil(T * rate / 0.25)))
     delta = T / n_steps
     max_switches = 20 * g.n_edges + 50 if max_switches is None else max_switches
-    cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
-
-    def pattern_of(lv: np.ndarray, prev: np.ndarray | None) -> np.ndarray:
-        dl = lv @ D
-        pat = dl > tie
-        if prev is not None:  # inside the tie band keep the current arc (no chattering)
-            band = np.abs(dl) <= tie
-            pat = np.where(band, prev, pat)
-        return pat & active
 
     def generator_T(pat: np.ndarray) -> np.ndarray:
-        key = pat.tobytes()
-        if key not in cache:
-            u = np.where(pat, hi, lo)
-            AT = g.generator(u).T
-            cache[key] = (AT, expm_batch(AT * delta))
-        return cache[key][0]
+        return g.generator(np.where(pat, hi, lo)).T
 
-    pat = pattern_of(lam, None)
-    # Ties at T: let the backward derivative decide (a tiny backward step).
-    if np.any((np.abs(lam @ D) <= tie) & active):
-        probe = expm_batch(generator_T(np.where(active, (lam @ D) >= -tie, False)) * 1e-7) @ lam
-        dl0, dl1 = lam @ D, probe @ D
-        pat = np.where(np.abs(dl0) <= tie, (dl1 - dl0) > 0, pat) & active
+    dl0 = lam @ D
+    pat = (dl0 > tie) & active
+    if np.any((np.abs(dl0) <= tie) & active):  # ties at T: the backward derivative decides
+        probe = expm_batch(generator_T(active & (dl0 >= -tie)) * 1e-7) @ lam
+        pat = np.where(np.abs(dl0) <= tie, (probe @ D - dl0) > 0, pat) & active
     t = T
     arcs_t: list[float] = [T]
     arcs_u: list[np.ndarray] = []
     n_sw = 0
     while t > 1e-15 * T:
-        step = min(delta, t)
+        n_rem = int(np.ceil(t / delta - 1e-9))
+        Qp = _powers(game, pat, delta, n_steps)[:n_rem - 1]
         AT = generator_T(pat)
-        Q = cache[pat.tobytes()][1] if step == delta else expm_batch(AT * step)
-        lam_next = Q @ lam
-        new_pat = pattern_of(lam_next, pat)
-        if n_sw >= max_switches or np.array_equal(new_pat, pat):
-            lam, t = lam_next, t - step
-            continue
-        # Locate the first sign change (closest to t) among the edges that flipped.
-        flipped = np.flatnonzero(new_pat != pat)
-        dl_start = lam @ D
+        lam_end = expm_batch(AT * t) @ lam
+        L = np.concatenate([Qp @ lam, lam_end[None]]) if n_rem > 1 else lam_end[None]
+        dl = L @ D
+        band = np.abs(dl) <= tie
+        newpat = np.where(band, pat[None, :], dl > tie) & active
+        changed = np.flatnonzero(np.any(newpat != pat[None, :], axis=1))
+        if n_sw >= max_switches or changed.size == 0:
+            lam, t = lam_end, 0.0
+            break
+        j = int(changed[0])
+        lam_a = lam if j == 0 else L[j - 1]
+        t_a = t - j * delta
+        step = min(delta, t_a)
+        lam_b = L[j]
+        flipped = np.flatnonzero(newpat[j] != pat)
+        dl_a = lam_a @ D
+        # Within one step, lam(s) = sum_k s^k / k! AT^k lam_a exactly (s |AT| <= 1/4, so the
+        # series to order 16 is exact to rounding): the differences are polynomials in s.
+        V = [lam_a]
+        for k in range(1, _ROOT_ORDER + 1):
+            V.append(AT @ V[-1] / k)
+        V = np.array(V)  # (order+1, M): lam(s) = sum_k s^k V[k]
+        Pd = V @ D  # (order+1, E)
         best = step
         for e in flipped:
-            def f(s: float, e: int = e, AT: np.ndarray = AT, lam: np.ndarray = lam) -> float:
-                return float((expm_batch(AT * s) @ lam) @ D[:, e])
-            fa, fb = dl_start[e], float(lam_next @ D[:, e])
+            coef = Pd[::-1, e]
+            fa, fb = dl_a[e], float(np.polyval(coef, step))
             if fa == 0.0:
                 root = 0.0
             elif np.sign(fa) == np.sign(fb):
                 continue
             else:
-                root = brentq(f, 0.0, step, xtol=1e-15 * T, rtol=4 * np.finfo(float).eps)
+                root = brentq(lambda s, c=coef: float(np.polyval(c, s)), 0.0, step,
+                              xtol=1e-15 * T, rtol=4 * np.finfo(float).eps)
             best = min(best, root)
-        lam = expm_batch(AT * best) @ lam
-        t -= best
+        lam = np.polyval(V[::-1], best) if best < step else lam_b
+        t = t_a - best
         arcs_u.append(np.where(pat, hi, lo))
         arcs_t.append(t)
         dl = lam @ D
         pat = pat.copy()
         for e in flipped:
             # the edges whose difference crossed (or sits on) zero at the switch flip
-            if abs(dl[e]) <= max(tie, 1e-12 * scale) or np.sign(dl[e]) != np.sign(dl_start[e]):
-                pat[e] = new_pat[e]
+            if abs(dl[e]) <= max(tie, 1e-12 * scale) or np.sign(dl[e]) != np.sign(dl_a[e]):
+                pat[e] = newpat[j][e]
         n_sw += 1
     arcs_u.append(np.where(pat, hi, lo))
     arcs_t.append(0.0)

@@ -1,0 +1,140 @@
+"""The paper's baseline: ``scipy.integrate.solve_bvp`` on the smoothed PMP boundary-value problem.
+
+Unknowns ``y = (x1, x2, lam1, lam2)`` on a mesh; right-hand side and
+Jacobian are the CasADi functions ``pmp_rhs`` / ``pmp_rhs_jac`` of
+:func:`swarmocp.symbolic` (smoothed law ``u = u_min + (u_max - u_min)(1 +
+tanh(k sigma))/2``); boundary conditions ``x_i(0) = x_i0`` and ``lam_i(T) =
+grad_{x_i} g_i(x(T))``. The sharpness ``k`` is continued through a schedule,
+each stage warm-started from the previous one.
+
+Status 0 of ``solve_bvp`` is never success by itself: the smoothed solution
+may be soft, or the spurious singular extremal ``x1(T) = x2(T)``. The
+converged terminal costates are therefore turned into exact bang-bang
+controls by the hard-law sweep (:func:`swarmocp.sweep.extremal_control`),
+and :func:`swarmocp.solve_open_loop` certifies the result like any other
+candidate. ``residual`` is the distance between the smoothed solution's final
+states and those of its exact bang-bang version.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.integrate import solve_bvp
+
+from .equilibrium import Strategy
+from .game import SwarmGame
+from .policy import OpenLoopSchedule
+from .simulate import costates, simulate
+from .sweep import extremal_control, merge_times, resample
+from .symbolic import symbolic
+
+__all__ = ["DEFAULT_SHARPNESS", "BVPOutcome", "bvp_candidate"]
+
+#: Continuation schedule of the smoothed law's sharpness (times the inverse switching scale).
+DEFAULT_SHARPNESS = (10.0, 30.0, 100.0, 300.0, 1000.0)
+
+_MAPS: dict[tuple[Any, str, int], Any] = {}
+
+
+def _mapped(game: SwarmGame, name: str, n: int) -> Any:
+    key = (game, name, n)
+    f = _MAPS.get(key)
+    if f is None:
+        if len(_MAPS) > 512:
+            _MAPS.clear()
+        f = symbolic(game)[name].map(n)
+        _MAPS[key] = f
+    return f
+
+
+@dataclass
+class BVPOutcome:
+    converged: bool
+    s1: Strategy
+    s2: Strategy
+    iterations: int
+    residual: float
+    status: int
+    message: str
+    sharpness: float
+    n_nodes: int
+
+
+def bvp_candidate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy,
+                  s2: Strategy, *, sharpness: tuple[float, ...] = DEFAULT_SHARPNESS,
+                  scale_sharpness: bool = True, n_nodes: int = 101, tol: float = 1e-6,
+                  max_nodes: int = 3000) -> BVPOutcome:
+    """Solve the smoothed PMP BVP by collocation from the guess ``(s1, s2)``.
+
+    Parameters
+    ----------
+    sharpness : tuple of float
+        Continuation stages of ``k``.
+    scale_sharpness : bool
+        Divide each ``k`` by the magnitude of the guess's switching functions
+        (ten-region's are ~1e-3, so a fixed ``k`` would stay soft there).
+    n_nodes : int
+        Initial mesh points.
+    tol, max_nodes
+        Passed to :func:`scipy.integrate.solve_bvp`.
+    """
+    M = game.n_vertices
+    T = game.horizon
+    sym = symbolic(game)
+    t = np.linspace(0.0, T, n_nodes)
+    grid = merge_times(s1.times, s2.times, t)
+    sched = OpenLoopSchedule(times=grid, u1=resample(s1.times, s1.u, grid),
+                             u2=resample(s2.times, s2.u, grid))
+    traj = simulate(game, sched, x1_0, x2_0)
+    l1, l2 = costates(game, traj)
+    idx = np.searchsorted(grid, t).clip(0, grid.size - 1)
+    y = np.vstack([traj.x1[idx].T, traj.x2[idx].T, l1[idx].T, l2[idx].T])
+    sig = np.abs(np.concatenate([game.algebra.switching(traj.x1, l1).ravel(),
+                                 game.algebra.switching(traj.x2, l2).ravel()]))
+    sig_scale = float(np.percentile(sig, 90)) if scale_sharpness and sig.size else 1.0
+    sig_scale = sig_scale if sig_scale > 1e-12 else 1.0
+    term = sym["terminal_costates"]
+
+    def bc(ya: np.ndarray, yb: np.ndarray) -> np.ndarray:
+        c1, c2 = term(yb[:M], yb[M:2 * M])
+        return np.concatenate([ya[:M] - x1_0, ya[M:2 * M] - x2_0,
+                               yb[2 * M:3 * M] - np.asarray(c1).ravel(),
+                               yb[3 * M:] - np.asarray(c2).ravel()])
+
+    status, message, iterations, k = 0, "not run", 0, float("nan")
+    converged = False
+    mesh = t
+    for stage, k0 in enumerate(sharpness):
+        k = float(k0) / sig_scale
+
+        def fun(_t: np.ndarray, yy: np.ndarray, k: float = k) -> np.ndarray:
+            return np.asarray(_mapped(game, "pmp_rhs", yy.shape[1])(yy, k))
+
+        def jac(_t: np.ndarray, yy: np.ndarray, k: float = k) -> np.ndarray:
+            n = yy.shape[1]
+            J = np.asarray(_mapped(game, "pmp_rhs_jac", n)(yy, k))
+            return J.reshape(4 * M, n, 4 * M).transpose(0, 2, 1)
+
+        try:
+            sol = solve_bvp(fun, lambda a, b: bc(a, b), mesh, y, fun_jac=jac, tol=tol,
+                            max_nodes=max_nodes)
+        except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
+            status, message = -1, f"solve_bvp raised {type(exc).__name__}: {exc}"
+            break
+        iterations += int(getattr(sol, "niter", 0))
+        status, message = int(sol.status), str(sol.message)
+        if sol.status != 0 or not np.all(np.isfinite(sol.y)):
+            break
+        mesh, y = sol.x, sol.y
+        converged = stage == len(sharpness) - 1
+    # exact bang-bang version of the (last converged) smoothed solution
+    yT = y[:, -1]
+    c1, c2 = term(yT[:M], yT[M:2 * M])
+    n1 = Strategy.of(game, x1_0, *extremal_control(game, np.asarray(c1).ravel()), "solve_bvp")
+    n2 = Strategy.of(game, x2_0, *extremal_control(game, np.asarray(c2).ravel()), "solve_bvp")
+    residual = float(max(np.max(np.abs(n1.final - yT[:M])),
+                         np.max(np.abs(n2.final - yT[M:2 * M]))))
+    return BVPOutcome(converged, n1, n2, iterations, residual, status, message, k, mesh.size)

@@ -1,0 +1,310 @@
+"""Certification of open-loop Nash equilibria: best-response iteration and double oracle.
+
+A PMP point is only a candidate (the PMP conditions are necessary, not
+sufficient). :func:`iterate_best_responses` alternates best responses
+(:func:`swarmocp.best_response`) from a candidate until neither player can
+gain more than ``tol``: the last round's best responses are the certificate.
+It detects cycles (a visited strategy pair seen again without certification)
+and stops at an iteration limit.
+
+Beyond that, :func:`double_oracle` looks for a *mixed* equilibrium: pools of
+each player's pure strategies (the schedules visited), the restricted
+bimatrix game solved with nashpy (:func:`solve_bimatrix`), each player's best
+response to the opponent's mixture added to its pool, until no best response
+gains more than ``tol`` against the mixture.
+
+Since payoffs depend only on the final densities, strategies are compared and
+deduplicated by their final states.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .bestresponse import best_response
+from .game import SwarmGame
+from .sweep import flows, forward
+
+__all__ = ["BimatrixSolution", "Strategy", "double_oracle", "iterate_best_responses",
+           "solve_bimatrix"]
+
+#: Final states closer than this (max norm) are the same strategy outcome.
+SAME_STATE_ATOL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Strategy:
+    """One player's open-loop control ``u`` (K, E) on ``times`` (K+1,) and its final density."""
+
+    times: np.ndarray
+    u: np.ndarray
+    final: np.ndarray
+    origin: str = ""
+
+    @classmethod
+    def of(cls, game: SwarmGame, x0: np.ndarray, times: np.ndarray, u: np.ndarray,
+           origin: str = "") -> Strategy:
+        times = np.asarray(times, dtype=float)
+        u = np.asarray(u, dtype=float)
+        return cls(times, u, forward(flows(game, times, u), x0)[-1], origin)
+
+
+def _payoff(game: SwarmGame, y1: np.ndarray, y2: np.ndarray) -> np.ndarray:
+    return np.asarray(game.payoffs(y1, y2), dtype=float)
+
+
+def _index(pool: list[Strategy], s: Strategy) -> int:
+    for k, p in enumerate(pool):
+        if np.max(np.abs(p.final - s.final)) <= SAME_STATE_ATOL:
+            return k
+    return -1
+
+
+@dataclass
+class IterationOutcome:
+    """Result of :func:`iterate_best_responses`.
+
+    ``status``: ``"certified"``, ``"cycle"``, ``"limit"`` or ``"error"``.
+    """
+
+    status: str
+    s1: Strategy
+    s2: Strategy
+    gains: np.ndarray
+    rounds: int
+    pool1: list[Strategy] = field(default_factory=list)
+    pool2: list[Strategy] = field(default_factory=list)
+    message: str = ""
+    n_best_responses: int = 0
+
+
+def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
+                           s1: Strategy, s2: Strategy, *, tol: float = 1e-5,
+                           max_rounds: int = 30, br_options: dict[str, Any] | None = None,
+                           cheap_rounds: bool = True) -> IterationOutcome:
+    """Alternate best responses from ``(s1, s2)`` until neither player gains more than ``tol``.
+
+    Each round computes player 1's best response to player 2's final state
+    (from several starts, including ``s1``) and moves if it gains more than
+    ``tol``; then player 2 likewise against the (possibly new) player 1. A
+    round in which neither moves certifies the pair: its best responses are
+    computed against the pair itself.
+
+    With ``cheap_rounds``, rounds use the cheap best response (starts and
+    bang-bang polishing only, ``max_iter=0``) until nobody moves; only then is
+    a full round (with local optimization: the certificate) run. A full round
+    in which someone moves returns to cheap rounds.
+    """
+    full_opts = dict(br_options or {})
+    cheap_opts = {**full_opts, "max_iter": 0}
+    use_cheap = cheap_rounds and full_opts.get("max_iter", 1) != 0
+    cheap = use_cheap
+    pool1, pool2 = [s1], [s2]
+    visited = [(s1.final, s2.final)]
+    gains = np.full(2, np.inf)
+    n_br = 0
+    for rnd in range(1, max_rounds + 1):
+        moved = False
+        opts = cheap_opts if cheap else full_opts
+        J = _payoff(game, s1.final, s2.final)
+        r1 = best_response(game, 1, x1_0, s2.final, starts=[(s1.times, s1.u)], **opts)
+        n_br += 1
+        gains[0] = r1.payoff - J[0]
+        if not np.isfinite(r1.payoff):
+            return IterationOutcome("error", s1, s2, gains, rnd, pool1, pool2,
+                                    "non-finite best-response payoff", n_br)
+        if gains[0] > tol:
+            s1 = Strategy(r1.times, r1.controls, r1.final_state, f"BR1 round {rnd}")
+            if _index(pool1, s1) < 0:
+                pool1.append(s1)
+            moved = True
+        J = _payoff(game, s1.final, s2.final)
+        r2 = best_response(game, 2, x2_0, s1.final, starts=[(s2.times, s2.u)], **opts)
+        n_br += 1
+        gains[1] = r2.payoff - J[1]
+        if not np.isfinite(r2.payoff):
+            return IterationOutcome("error", s1, s2, gains, rnd, pool1, pool2,
+                                    "non-finite best-response payoff", n_br)
+        if gains[1] > tol:
+            s2 = Strategy(r2.times, r2.controls, r2.final_state, f"BR2 round {rnd}")
+            if _index(pool2, s2) < 0:
+                pool2.append(s2)
+            moved = True
+        if not moved and cheap:
+            cheap = False
+            continue
+        if not moved:
+            return IterationOutcome("certified", s1, s2, gains.copy(), rnd, pool1, pool2,
+                                    f"best responses gain at most {max(gains):.2e} after "
+                                    f"{rnd} round(s)", n_br)
+        cheap = use_cheap
+        for k, (a, b) in enumerate(visited):
+            if (np.max(np.abs(a - s1.final)) <= SAME_STATE_ATOL
+                    and np.max(np.abs(b - s2.final)) <= SAME_STATE_ATOL):
+                return IterationOutcome("cycle", s1, s2, gains.copy(), rnd, pool1, pool2,
+                                        f"best responses returned in round {rnd} to the pair "
+                                        f"visited after round {k} (cycle of period "
+                                        f"{len(visited) - k})", n_br)
+        visited.append((s1.final, s2.final))
+    return IterationOutcome("limit", s1, s2, gains.copy(), max_rounds, pool1, pool2,
+                            f"no fixed point within {max_rounds} best-response rounds "
+                            f"(last gains {gains[0]:.2e}, {gains[1]:.2e})", n_br)
+
+
+# --------------------------------------------------------------------------- bimatrix games
+@dataclass(frozen=True)
+class BimatrixSolution:
+    """A Nash equilibrium ``(p, q)`` of a bimatrix game and its expected payoffs."""
+
+    p: np.ndarray
+    q: np.ndarray
+    values: np.ndarray
+    n_found: int
+    method: str
+
+
+def _is_equilibrium(A: np.ndarray, B: np.ndarray, p: np.ndarray, q: np.ndarray,
+                    atol: float = 1e-10) -> bool:
+    v1, v2 = p @ A @ q, p @ B @ q
+    return bool(np.max(A @ q) <= v1 + atol and np.max(p @ B) <= v2 + atol)
+
+
+def solve_bimatrix(A: np.ndarray, B: np.ndarray) -> BimatrixSolution:
+    """A Nash equilibrium of the bimatrix game ``(A, B)`` (row player maximizes ``A``).
+
+    Selection rule: among the equilibria found, the one with the largest sum of
+    expected payoffs (ties: the first found). nashpy's support enumeration is
+    used for pools up to 8x8, then Lemke-Howson from every initial label.
+    Degenerate games make nashpy warn and may hide equilibria; every candidate
+    is therefore re-checked (no profitable pure deviation, to 1e-10) and
+    warnings are silenced. A pure equilibrium is always looked for first by
+    enumeration, so the result exists whenever one does. If nothing passes the
+    check (which cannot happen for a nondegenerate game), the least exploitable
+    candidate is returned with ``method = "unverified"``.
+    """
+    import nashpy
+
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    m, n = A.shape
+    found: list[tuple[np.ndarray, np.ndarray]] = []
+    for i in range(m):  # pure equilibria
+        for j in range(n):
+            if A[i, j] >= A[:, j].max() - 1e-12 and B[i, j] >= B[i, :].max() - 1e-12:
+                found.append((np.eye(m)[i], np.eye(n)[j]))
+    method = "pure enumeration"
+    cands: list[tuple[np.ndarray, np.ndarray]] = []
+    if not found:
+        game = nashpy.Game(A, B)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                if max(m, n) <= 8:
+                    cands = [(np.asarray(p, float), np.asarray(q, float))
+                             for p, q in game.support_enumeration()]
+                    method = "support enumeration"
+                if not cands:
+                    for label in range(m + n):
+                        try:
+                            p, q = game.lemke_howson(initial_dropped_label=label)
+                        except Exception:  # nashpy raises on degenerate pivots
+                            continue
+                        cands.append((np.asarray(p, float), np.asarray(q, float)))
+                    method = "lemke-howson"
+            except Exception:  # pragma: no cover - defensive
+                cands = []
+        for p, q in cands:
+            if p.shape == (m,) and q.shape == (n,) and np.all(np.isfinite(p)) and np.all(
+                    np.isfinite(q)):
+                p = np.clip(p, 0, None)
+                q = np.clip(q, 0, None)
+                if p.sum() > 0 and q.sum() > 0:
+                    p, q = p / p.sum(), q / q.sum()
+                    if _is_equilibrium(A, B, p, q, 1e-9):
+                        found.append((p, q))
+    if not found:
+        if not cands:
+            cands = [(np.full(m, 1 / m), np.full(n, 1 / n))]
+
+        def exploit(pq: tuple[np.ndarray, np.ndarray]) -> float:
+            p, q = pq
+            return max(np.max(A @ q) - p @ A @ q, np.max(p @ B) - p @ B @ q)
+
+        p, q = min(cands, key=exploit)
+        return BimatrixSolution(p, q, np.array([p @ A @ q, p @ B @ q]), 0, "unverified")
+    sums = [p @ A @ q + p @ B @ q for p, q in found]
+    k = int(np.argmax(np.round(sums, 12)))
+    p, q = found[k]
+    return BimatrixSolution(p, q, np.array([p @ A @ q, p @ B @ q]), len(found), method)
+
+
+@dataclass
+class DoubleOracleOutcome:
+    certified: bool
+    pool1: list[Strategy]
+    pool2: list[Strategy]
+    p: np.ndarray
+    q: np.ndarray
+    values: np.ndarray
+    gains: np.ndarray
+    iterations: int
+    message: str
+    n_best_responses: int = 0
+
+
+def double_oracle(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
+                  pool1: list[Strategy], pool2: list[Strategy], *, tol: float = 1e-5,
+                  max_iter: int = 25, br_options: dict[str, Any] | None = None
+                  ) -> DoubleOracleOutcome:
+    """Double-oracle search for a (possibly mixed) equilibrium over open-loop strategies.
+
+    The certificate: each player's best response to the opponent's mixture
+    (the expected payoff over the mixture's final states, from several starts
+    including every strategy of its own support) gains at most ``tol`` over the
+    mixture's expected payoff.
+    """
+    opts = dict(br_options or {})
+    pool1, pool2 = list(pool1), list(pool2)
+    gains = np.full(2, np.inf)
+    n_br = 0
+    sol = None
+    for it in range(1, max_iter + 1):
+        Y1 = np.stack([s.final for s in pool1])
+        Y2 = np.stack([s.final for s in pool2])
+        A = np.array([[game.payoffs(a, b)[0] for b in Y2] for a in Y1])
+        B = np.array([[game.payoffs(a, b)[1] for b in Y2] for a in Y1])
+        sol = solve_bimatrix(A, B)
+        sup1 = np.flatnonzero(sol.p > 1e-12)
+        sup2 = np.flatnonzero(sol.q > 1e-12)
+        r1 = best_response(game, 1, x1_0, Y2[sup2], weights=sol.q[sup2] / sol.q[sup2].sum(),
+                           starts=[(pool1[k].times, pool1[k].u) for k in sup1], **opts)
+        r2 = best_response(game, 2, x2_0, Y1[sup1], weights=sol.p[sup1] / sol.p[sup1].sum(),
+                           starts=[(pool2[k].times, pool2[k].u) for k in sup2], **opts)
+        n_br += 2
+        gains = np.array([r1.payoff - sol.values[0], r2.payoff - sol.values[1]])
+        if not np.all(np.isfinite(gains)):
+            break
+        if np.max(gains) <= tol and sol.method != "unverified":
+            return DoubleOracleOutcome(True, pool1, pool2, sol.p, sol.q, sol.values, gains, it,
+                                       f"double oracle: mixture over {len(sup1)}x{len(sup2)} "
+                                       f"strategies, best responses gain at most "
+                                       f"{np.max(gains):.2e} (pools {len(pool1)}x{len(pool2)}, "
+                                       f"{it} iteration(s))", n_br)
+        added = False
+        for pool, r, gain, name in ((pool1, r1, gains[0], "DO1"), (pool2, r2, gains[1], "DO2")):
+            s = Strategy(r.times, r.controls, r.final_state, f"{name} iteration {it}")
+            if gain > tol and _index(pool, s) < 0:
+                pool.append(s)
+                added = True
+        if not added:
+            break
+    assert sol is not None
+    return DoubleOracleOutcome(False, pool1, pool2, sol.p, sol.q, sol.values, gains,
+                               it if max_iter > 0 else 0,
+                               f"double oracle did not certify a mixture (last gains "
+                               f"{gains[0]:.2e}, {gains[1]:.2e}, pools {len(pool1)}x"
+                               f"{len(pool2)})", n_br)

@@ -1,0 +1,113 @@
+"""Indirect shooting for the open-loop Nash PMP with the exact (hard) bang-bang law.
+
+The PMP boundary-value problem (DESIGN.md §1) couples the players only through
+the terminal costates ``lam_i(T) = grad_{x_i} g_i(x_1(T), x_2(T))``, and with
+the hard bang-bang law the costate equation does not involve the state (see
+:mod:`swarmocp.sweep`). Shooting on the unknown *terminal states*
+``(y_1, y_2)`` therefore needs no smoothing and no sharpness continuation:
+
+1. ``c_i = grad_{x_i} g_i(y_1, y_2)``;
+2. integrate ``lam_i`` backward from ``c_i`` exactly
+   (:func:`~swarmocp.sweep.extremal_control`: switching times by root finding
+   on the matrix-exponential flow), giving the bang-bang control ``u_i``;
+3. propagate ``x_i`` forward exactly; the residual is ``x_i(T) - y_i``.
+
+The residual map is piecewise smooth (it jumps where the switching structure
+changes), so it is solved by a Gauss-Seidel fixed-point iteration (player 2
+uses player 1's updated final state), with damping after a stall. At a zero
+residual the pair satisfies every PMP condition with the hard law, and
+re-simulating its piecewise-constant controls reproduces it exactly.
+
+The spurious singular extremal of the smoothed problems (``x_1(T) =
+x_2(T)``, where all switching functions vanish) is not a fixed point here
+unless ``x_1(0) = x_2(0)``: with zero switching functions the hard law holds
+the controls at ``u_min``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .equilibrium import Strategy
+from .game import SwarmGame
+from .sweep import extremal_control
+
+__all__ = ["ShootingOutcome", "initial_guess", "shoot"]
+
+GUESSES = ("gradient", "hold", "reverse")
+
+
+@dataclass
+class ShootingOutcome:
+    converged: bool
+    s1: Strategy
+    s2: Strategy
+    iterations: int
+    residual: float
+    message: str
+
+
+def _grads(game: SwarmGame, y1: np.ndarray, y2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    a, b = game.algebra.own_payoff_gradients(y1, y2)
+    return np.asarray(a, float), np.asarray(b, float)
+
+
+def initial_guess(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, kind: str
+                  ) -> tuple[Strategy, Strategy]:
+    """A starting strategy pair.
+
+    ``"gradient"``: each player's extremal for its payoff gradient at the
+    initial densities (each separates from the other as if the other stayed);
+    ``"hold"``: both hold ``u_min``; ``"reverse"``: extremals for the negated
+    gradients (a crossing start, which finds the other equilibria of
+    two-region).
+    """
+    T = game.horizon
+    if kind == "hold":
+        u = game.graph.u_min_array[None, :]
+        t = np.array([0.0, T])
+        return (Strategy.of(game, x1_0, t, u, "hold"), Strategy.of(game, x2_0, t, u, "hold"))
+    c1, c2 = _grads(game, x1_0, x2_0)
+    if kind == "reverse":
+        c1, c2 = -c1, -c2
+    elif kind != "gradient":
+        raise ValueError(f"unknown initial guess {kind!r}; expected one of {GUESSES}")
+    return (Strategy.of(game, x1_0, *extremal_control(game, c1), kind),
+            Strategy.of(game, x2_0, *extremal_control(game, c2), kind))
+
+
+def shoot(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy, s2: Strategy, *,
+          max_iter: int = 40, atol: float = 1e-12) -> ShootingOutcome:
+    """Solve the PMP residual ``x_i(T) - y_i = 0`` from the pair ``(s1, s2)``.
+
+    Returns the last iterate (bang-bang strategies with exact switching
+    times) and whether the residual fell below ``atol``.
+    """
+    y1, y2 = s1.final.copy(), s2.final.copy()
+    best = np.inf
+    stall = 0
+    beta = 1.0
+    res = np.inf
+    for it in range(1, max_iter + 1):
+        c1, _ = _grads(game, y1, y2)
+        n1 = Strategy.of(game, x1_0, *extremal_control(game, c1), "pmp")
+        y1_new = y1 + beta * (n1.final - y1)
+        _, c2 = _grads(game, y1_new, y2)
+        n2 = Strategy.of(game, x2_0, *extremal_control(game, c2), "pmp")
+        res = float(max(np.max(np.abs(n1.final - y1)), np.max(np.abs(n2.final - y2))))
+        y1, y2 = y1_new, y2 + beta * (n2.final - y2)
+        s1, s2 = n1, n2
+        if res <= atol:
+            return ShootingOutcome(True, s1, s2, it, res,
+                                   f"PMP residual {res:.1e} after {it} iteration(s)")
+        if res < 0.5 * best:
+            best, stall = res, 0
+        else:
+            stall += 1
+            if stall >= 3:  # oscillating: damp the terminal-state update
+                beta, stall, best = max(beta * 0.5, 0.05), 0, res
+    # the last LMO pair is admissible; its residual is the distance to its own targets
+    return ShootingOutcome(False, s1, s2, max_iter, res,
+                           f"PMP residual {res:.1e} after {max_iter} iterations")

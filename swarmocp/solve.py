@@ -1,0 +1,390 @@
+"""``solve_open_loop``: certified open-loop Nash equilibria from one initial state.
+
+Pipeline (docs/ground_truth.md):
+
+1. **Candidates.** For each initial guess (:data:`swarmocp.shooting.GUESSES`),
+   a PMP point: method ``"shooting"`` (default) shoots on the terminal states
+   with the exact hard bang-bang law (:mod:`swarmocp.shooting`); method
+   ``"solve_bvp"`` is the paper's approach, scipy's collocation on the
+   smoothed BVP with sharpness continuation (:mod:`swarmocp.bvp`), its result
+   made exact by the hard-law sweep of its terminal costates.
+2. **Certification.** Best-response iteration from every distinct candidate
+   (:func:`swarmocp.equilibrium.iterate_best_responses`) until neither player
+   gains more than ``tol``; on a best-response cycle or the round limit, a
+   double-oracle search for a mixed equilibrium.
+3. **Selection.** Among the distinct certified equilibria: pure before mixed,
+   then the largest payoff sum ``J1 + J2`` (in two-region this is the closed
+   form of DESIGN.md §1), ties to the earliest guess. The others are returned
+   as ``alternatives``.
+4. **Exactness check.** The returned schedule is re-simulated with
+   :func:`swarmocp.simulate` (exact); payoffs are those of the simulation, and
+   a difference above 1e-8 from the solver's own value is a failure.
+
+The function is deterministic, picklable-friendly (a plain function of
+``(game, x1_0, x2_0, options)``) and never raises on solver failure: the
+status and message say what happened.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from .equilibrium import Strategy, double_oracle, iterate_best_responses
+from .game import SwarmGame
+from .policy import OpenLoopSchedule
+from .result import STATUS_MESSAGES, OpenLoopResult, Status
+from .shooting import GUESSES, initial_guess, shoot
+from .simulate import costates, simulate
+from .sweep import merge_times, resample, switching_times
+
+__all__ = ["METHODS", "solve_open_loop"]
+
+METHODS = ("shooting", "solve_bvp")
+
+#: Re-simulation must reproduce the solver's payoffs to this (absolute).
+RESIMULATION_ATOL = 1e-8
+
+_DEFAULTS: dict[str, Any] = {
+    "tol": 1e-5,
+    "guesses": ("gradient", "reverse"),
+    "certify": True,
+    "max_rounds": 30,
+    "double_oracle": True,
+    "max_oracle": 25,
+    "pmp_max_iter": 40,
+    "output_points": 101,
+    "br_options": None,
+    "bvp_options": None,
+}
+
+
+def _check_options(method: str, options: dict[str, Any]) -> dict[str, Any]:
+    if method not in METHODS:
+        raise ValueError(f"`method` must be one of {METHODS}; got {method!r}")
+    unknown = set(options) - set(_DEFAULTS)
+    if unknown:
+        raise ValueError(f"unknown option(s) {sorted(unknown)}; expected some of "
+                         f"{sorted(_DEFAULTS)}")
+    opts = {**_DEFAULTS, **options}
+    tol = opts["tol"]
+    if isinstance(tol, bool) or not isinstance(tol, int | float) or not (
+            math.isfinite(tol) and tol > 0):
+        raise ValueError(f"`tol` must be a positive number; got {tol!r}")
+    guesses = opts["guesses"]
+    if isinstance(guesses, str):
+        guesses = (guesses,)
+    guesses = tuple(guesses)
+    if not guesses or any(not isinstance(g, OpenLoopSchedule) and g not in GUESSES
+                          for g in guesses):
+        raise ValueError(f"`guesses` must be a non-empty sequence of {GUESSES} or "
+                         f"OpenLoopSchedule objects; got {opts['guesses']!r}")
+    opts["guesses"] = guesses
+    for key, low in (("max_rounds", 1), ("max_oracle", 1), ("pmp_max_iter", 0),
+                     ("output_points", 2)):
+        v = opts[key]
+        if isinstance(v, bool) or not isinstance(v, int) or v < low:
+            raise ValueError(f"`{key}` must be an integer >= {low}; got {v!r}")
+    for key in ("br_options", "bvp_options"):
+        if opts[key] is not None and not isinstance(opts[key], dict):
+            raise ValueError(f"`{key}` must be a dict or None; got {opts[key]!r}")
+    return opts
+
+
+#: Equilibria whose final states differ by less than this (max norm) count as one.
+SAME_EQUILIBRIUM_ATOL = 1e-4
+
+
+def _same(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray],
+          atol: float = SAME_EQUILIBRIUM_ATOL) -> bool:
+    return bool(np.max(np.abs(a[0] - b[0])) <= atol and np.max(np.abs(a[1] - b[1])) <= atol)
+
+
+def _pair_schedule(s1: Strategy, s2: Strategy) -> OpenLoopSchedule:
+    grid = merge_times(s1.times, s2.times)
+    return OpenLoopSchedule(times=grid, u1=resample(s1.times, s1.u, grid),
+                            u2=resample(s2.times, s2.u, grid))
+
+
+def _trajectory_fields(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
+                       sched: OpenLoopSchedule, n_points: int) -> dict[str, Any]:
+    grid = merge_times(sched.times, np.linspace(0.0, game.horizon, n_points))
+    fine = OpenLoopSchedule(times=grid, u1=resample(sched.times, sched.u1, grid),
+                            u2=resample(sched.times, sched.u2, grid))
+    traj = simulate(game, fine, x1_0, x2_0)
+    lam1, lam2 = costates(game, traj)
+    return {"times": traj.times, "x1": traj.x1, "x2": traj.x2, "lam1": lam1, "lam2": lam2,
+            "u1": traj.u1, "u2": traj.u2}
+
+
+def _failure(status: Status, detail: str, t0: float, diagnostics: dict[str, Any],
+             **fields: Any) -> OpenLoopResult:
+    msg = STATUS_MESSAGES[status] + (f": {detail}" if detail else "")
+    return OpenLoopResult(success=False, status=status, message=msg, diagnostics=diagnostics,
+                          wall_time=time.perf_counter() - t0, **fields)
+
+
+def _pure_result(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, eq: dict[str, Any],
+                 opts: dict[str, Any], t0: float, diagnostics: dict[str, Any],
+                 status: Status) -> OpenLoopResult:
+    sched = _pair_schedule(eq["s1"], eq["s2"])
+    traj = simulate(game, sched, x1_0, x2_0)
+    J = np.asarray(traj.payoffs, dtype=float)
+    J_solver = np.asarray(game.payoffs(eq["s1"].final, eq["s2"].final), dtype=float)
+    diff = float(np.max(np.abs(J - J_solver)))
+    diagnostics = {**diagnostics, "resimulation_error": diff}
+    fields = _trajectory_fields(game, x1_0, x2_0, sched, opts["output_points"])
+    sw = [switching_times(sched.times, sched.u1), switching_times(sched.times, sched.u2)]
+    gap = float(np.max(eq["gains"]))
+    common = dict(equilibrium="pure" if status == Status.CERTIFIED_PURE else "none", payoffs=J,
+                  nash_gap=gap, schedule=sched, switching_times=sw, **fields)
+    if status != Status.CERTIFIED_PURE:
+        return _failure(status, eq.get("detail", ""), t0, diagnostics, **common)
+    if not (diff <= RESIMULATION_ATOL and np.all(np.isfinite(J))):
+        return _failure(Status.NUMERICAL_ERROR, f"re-simulation differs by {diff:.2e}", t0,
+                        diagnostics, **common)
+    msg = f"{STATUS_MESSAGES[status]}: {eq.get('detail', '')}"
+    return OpenLoopResult(success=True, status=status, message=msg, diagnostics=diagnostics,
+                          wall_time=time.perf_counter() - t0, **common)
+
+
+def _mixed_result(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, eq: dict[str, Any],
+                  opts: dict[str, Any], t0: float, diagnostics: dict[str, Any]
+                  ) -> OpenLoopResult:
+    sup1 = [k for k in range(len(eq["p"])) if eq["p"][k] > 1e-12]
+    sup2 = [k for k in range(len(eq["q"])) if eq["q"][k] > 1e-12]
+    S1 = [eq["pool1"][k] for k in sup1]
+    S2 = [eq["pool2"][k] for k in sup2]
+    p = np.asarray(eq["p"])[sup1] / np.sum(np.asarray(eq["p"])[sup1])
+    q = np.asarray(eq["q"])[sup2] / np.sum(np.asarray(eq["q"])[sup2])
+    grid = merge_times(*[s.times for s in S1 + S2])
+    U1 = [resample(s.times, s.u, grid) for s in S1]
+    U2 = [resample(s.times, s.u, grid) for s in S2]
+    # exact expected payoffs of the mixture, by re-simulating every support pair
+    E = np.zeros(2)
+    worst = 0.0
+    for a, pa in zip(U1, p, strict=True):
+        for b, qb, s2 in zip(U2, q, S2, strict=True):
+            traj = simulate(game, OpenLoopSchedule(times=grid, u1=a, u2=b), x1_0, x2_0)
+            E += pa * qb * np.asarray(traj.payoffs)
+            worst = max(worst, float(np.max(np.abs(traj.x2[-1] - s2.final))))
+    diff = float(np.max(np.abs(E - eq["values"])))
+    diagnostics = {**diagnostics, "resimulation_error": diff}
+    i1, i2 = int(np.argmax(p)), int(np.argmax(q))
+    sched = OpenLoopSchedule(times=grid, u1=U1[i1], u2=U2[i2])
+    fields = _trajectory_fields(game, x1_0, x2_0, sched, opts["output_points"])
+    sw = [switching_times(grid, U1[i1]), switching_times(grid, U2[i2])]
+    common = dict(equilibrium="mixed", payoffs=E, nash_gap=float(np.max(eq["gains"])),
+                  schedule=sched, switching_times=sw, strategies1=U1, strategies2=U2,
+                  probabilities1=p, probabilities2=q, **fields)
+    if not diff <= RESIMULATION_ATOL:
+        return _failure(Status.NUMERICAL_ERROR, f"re-simulation differs by {diff:.2e}", t0,
+                        diagnostics, **{**common, "equilibrium": "none"})
+    msg = f"{STATUS_MESSAGES[Status.CERTIFIED_MIXED]}: {eq['detail']}"
+    return OpenLoopResult(success=True, status=Status.CERTIFIED_MIXED, message=msg,
+                          diagnostics=diagnostics, wall_time=time.perf_counter() - t0, **common)
+
+
+def _candidates(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, method: str,
+                opts: dict[str, Any], diagnostics: dict[str, Any]) -> list[dict[str, Any]]:
+    out: list[dict[str, Any]] = []
+    records = []
+    for guess in opts["guesses"]:
+        if isinstance(guess, OpenLoopSchedule):  # e.g. a PINN's closed-loop controls
+            s1 = Strategy.of(game, x1_0, guess.times, guess.u1, "schedule")
+            s2 = Strategy.of(game, x2_0, guess.times, guess.u2, "schedule")
+            guess = "schedule"
+        else:
+            s1, s2 = initial_guess(game, x1_0, x2_0, guess)
+        if method == "shooting":
+            if opts["pmp_max_iter"] > 0:
+                sh = shoot(game, x1_0, x2_0, s1, s2, max_iter=opts["pmp_max_iter"])
+                s1, s2 = sh.s1, sh.s2
+                rec = {"guess": guess, "pmp_converged": sh.converged,
+                       "pmp_iterations": sh.iterations, "pmp_residual": sh.residual}
+            else:
+                rec = {"guess": guess, "pmp_converged": False, "pmp_iterations": 0,
+                       "pmp_residual": float("nan")}
+        else:
+            from .bvp import bvp_candidate
+            bv = bvp_candidate(game, x1_0, x2_0, s1, s2, **(opts["bvp_options"] or {}))
+            s1, s2 = bv.s1, bv.s2
+            rec = {"guess": guess, "pmp_converged": bv.converged,
+                   "pmp_iterations": bv.iterations, "pmp_residual": bv.residual,
+                   "bvp_status": bv.status, "bvp_message": bv.message}
+        rec["pmp_payoffs"] = np.asarray(game.payoffs(s1.final, s2.final), float).tolist()
+        records.append(rec)
+        cand = {"s1": s1, "s2": s2, "guess": guess, **rec}
+        if any(_same((c["s1"].final, c["s2"].final), (s1.final, s2.final)) for c in out):
+            rec["duplicate"] = True
+            continue
+        out.append(cand)
+    diagnostics["candidates"] = records
+    diagnostics["pmp_converged"] = any(r["pmp_converged"] for r in records)
+    return out
+
+
+def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
+                    method: str = "shooting", **options: Any) -> OpenLoopResult:
+    """A certified open-loop Nash equilibrium from ``(x1_0, x2_0)`` (see module docstring).
+
+    Parameters
+    ----------
+    game : SwarmGame
+    x1_0, x2_0 : ndarray, shape (M,)
+        Initial densities.
+    method : {"shooting", "solve_bvp"}
+        How PMP candidates are computed (certification is the same).
+    tol : float, default 1e-5
+        Nash-gap tolerance of the certificate.
+    guesses : sequence of {"gradient", "hold", "reverse"}, default ("gradient", "reverse")
+        Initial guesses, in order of preference. An :class:`OpenLoopSchedule`
+        (e.g. ``trajectory.schedule()`` of a closed-loop rollout) is used as a
+        guess too (labelled ``"schedule"``).
+    certify : bool, default True
+        False: no best-response iteration; the first candidate's Nash gap is
+        computed and the status says whether it happens to be below ``tol``.
+    max_rounds : int, default 30
+        Best-response rounds per candidate.
+    double_oracle : bool, default True
+        Search for a mixed equilibrium after a cycle or the round limit.
+    max_oracle : int, default 25
+        Double-oracle iterations.
+    pmp_max_iter : int, default 40
+        Shooting iterations (0: skip the PMP stage and iterate best responses
+        from the raw guess).
+    output_points : int, default 101
+        Uniform points merged into the returned trajectory's grid.
+    br_options : dict, optional
+        Passed to :func:`swarmocp.best_response`.
+    bvp_options : dict, optional
+        Passed to :func:`swarmocp.bvp.bvp_candidate` (method ``"solve_bvp"``).
+
+    Returns
+    -------
+    OpenLoopResult
+        ``success`` iff certified; the diagnostics hold the candidates (PMP
+        convergence, residuals), best-response rounds, the selection and timings.
+    """
+    t0 = time.perf_counter()
+    if not isinstance(game, SwarmGame):
+        raise TypeError(f"`game` must be a SwarmGame; got {type(game).__name__}")
+    x1 = game.validate_state(x1_0, "x1_0")
+    x2 = game.validate_state(x2_0, "x2_0")
+    if x1.ndim != 1 or x2.ndim != 1:
+        raise ValueError(f"`x1_0` and `x2_0` must be single densities of shape "
+                         f"({game.n_vertices},); got {x1.shape} and {x2.shape}")
+    opts = _check_options(method, options)
+    tol = float(opts["tol"])
+    br_opts = dict(opts["br_options"] or {})
+    diagnostics: dict[str, Any] = {"method": method, "tol": tol,
+                                   "selection_rule": "pure before mixed, then largest J1 + J2, "
+                                   "ties to the earliest guess"}
+    try:
+        cands = _candidates(game, x1, x2, method, opts, diagnostics)
+        diagnostics["time_candidates_s"] = time.perf_counter() - t0
+        if not opts["certify"]:
+            return _uncertified(game, x1, x2, cands[0], opts, t0, diagnostics, br_opts)
+        return _certify(game, x1, x2, cands, opts, t0, diagnostics, br_opts)
+    except Exception as exc:  # solver failure is data, never an exception
+        return _failure(Status.NUMERICAL_ERROR, f"{type(exc).__name__}: {exc}", t0, diagnostics)
+
+
+def _uncertified(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cand: dict[str, Any],
+                 opts: dict[str, Any], t0: float, diagnostics: dict[str, Any],
+                 br_opts: dict[str, Any]) -> OpenLoopResult:
+    from .bestresponse import nash_gap
+
+    sched = _pair_schedule(cand["s1"], cand["s2"])
+    ng = nash_gap(game, x1, x2, sched, **br_opts)
+    eq = {"s1": cand["s1"], "s2": cand["s2"], "gains": ng.gains,
+          "detail": f"candidate from guess {cand['guess']!r} (no best-response iteration), "
+                    f"Nash gap {ng.gap:.2e}"}
+    diagnostics["selected"] = cand["guess"]
+    status = Status.CERTIFIED_PURE if ng.gap <= opts["tol"] else Status.NOT_CERTIFIED
+    return _pure_result(game, x1, x2, eq, opts, t0, diagnostics, status)
+
+
+def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[str, Any]],
+             opts: dict[str, Any], t0: float, diagnostics: dict[str, Any],
+             br_opts: dict[str, Any]) -> OpenLoopResult:
+    tol = float(opts["tol"])
+    found: list[dict[str, Any]] = []
+    failures: list[dict[str, Any]] = []
+    rounds = []
+    for cand in cands:
+        if any(_same((e["s1"].final, e["s2"].final), (cand["s1"].final, cand["s2"].final))
+               for e in found if e["kind"] == "pure"):
+            continue
+        it = iterate_best_responses(game, x1, x2, cand["s1"], cand["s2"], tol=tol,
+                                    max_rounds=opts["max_rounds"], br_options=br_opts)
+        rounds.append({"guess": cand["guess"], "status": it.status, "rounds": it.rounds,
+                       "gains": it.gains.tolist(), "message": it.message,
+                       "best_responses": it.n_best_responses})
+        if it.status == "certified":
+            eq = {"kind": "pure", "s1": it.s1, "s2": it.s2, "gains": it.gains,
+                  "guess": cand["guess"],
+                  "detail": f"{it.message}, from guess {cand['guess']!r}"}
+            if not any(e["kind"] == "pure" and _same((e["s1"].final, e["s2"].final),
+                                                       (it.s1.final, it.s2.final))
+                       for e in found):
+                found.append(eq)
+            continue
+        fail = {"status": it.status, "message": it.message, "s1": it.s1, "s2": it.s2,
+                "gains": it.gains, "guess": cand["guess"]}
+        if it.status in ("cycle", "limit") and opts["double_oracle"]:
+            do = double_oracle(game, x1, x2, it.pool1, it.pool2, tol=tol,
+                               max_iter=opts["max_oracle"], br_options=br_opts)
+            rounds[-1]["double_oracle"] = {"certified": do.certified, "message": do.message,
+                                           "iterations": do.iterations}
+            if do.certified:
+                pure = int(np.sum(do.p > 1e-12)) == 1 and int(np.sum(do.q > 1e-12)) == 1
+                if pure:
+                    i, j = int(np.argmax(do.p)), int(np.argmax(do.q))
+                    found.append({"kind": "pure", "s1": do.pool1[i], "s2": do.pool2[j],
+                                  "gains": do.gains, "guess": cand["guess"],
+                                  "detail": f"{it.message}; then {do.message}"})
+                else:
+                    found.append({"kind": "mixed", "p": do.p, "q": do.q, "pool1": do.pool1,
+                                  "pool2": do.pool2, "values": do.values, "gains": do.gains,
+                                  "guess": cand["guess"],
+                                  "detail": f"{it.message}; then {do.message}"})
+                continue
+            fail["message"] = f"{it.message}; {do.message}"
+        failures.append(fail)
+    diagnostics["best_response_iteration"] = rounds
+    diagnostics["time_total_s"] = time.perf_counter() - t0
+    if not found:
+        f = failures[0]
+        status = {"cycle": Status.BEST_RESPONSE_CYCLE, "limit": Status.ITERATION_LIMIT
+                  }.get(f["status"], Status.NUMERICAL_ERROR)
+        eq = {"s1": f["s1"], "s2": f["s2"], "gains": f["gains"],
+              "detail": f"{f['message']} (from guess {f['guess']!r})"}
+        return _pure_result(game, x1, x2, eq, opts, t0, diagnostics, status)
+    order = sorted(range(len(found)), key=lambda k: (
+        found[k]["kind"] != "pure",
+        -round(float(np.sum(_eq_values(game, found[k]))), 10), k))
+    diagnostics["n_equilibria"] = len(found)
+    diagnostics["equilibria_payoffs"] = [list(map(float, _eq_values(game, e))) for e in found]
+    results = []
+    for k in order:
+        e = found[k]
+        diag = {**diagnostics, "selected": e["guess"]}
+        if e["kind"] == "pure":
+            results.append(_pure_result(game, x1, x2, e, opts, t0, diag, Status.CERTIFIED_PURE))
+        else:
+            results.append(_mixed_result(game, x1, x2, e, opts, t0, diag))
+    best, others = results[0], results[1:]
+    object.__setattr__(best, "alternatives", [r for r in others if r.success])
+    object.__setattr__(best, "wall_time", time.perf_counter() - t0)
+    return best
+
+
+def _eq_values(game: SwarmGame, e: dict[str, Any]) -> np.ndarray:
+    if e["kind"] == "pure":
+        return np.asarray(game.payoffs(e["s1"].final, e["s2"].final), float)
+    return np.asarray(e["values"], float)
+
