@@ -20,7 +20,7 @@ __all__ = ["CLIError", "build_parser", "entry_point", "main"]
 
 #: Subcommand modules, in ``--help`` order. Optional-dependency commands
 #: import torch and friends inside ``run`` only.
-COMMANDS = ("cases", "show", "export", "solve", "dataset", "train_pinn", "validate")
+COMMANDS = ("cases", "show", "export", "solve", "dataset", "train_pinn", "validate", "reproduce")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,0 +1,286 @@
+"""``swarmocp reproduce``: the paper's case studies end to end, with what it could not measure.
+
+For each case: a certified ground-truth dataset, a PINN, the Nash-DQN (two- and
+four-region), and a validation report; plus the alpha = 20 variant (temperature
+study) and four-region at alpha = 0.5 (the temperature the paper's four-region
+row most likely used). An index page links the reports and sets each number
+beside the paper's. Every artifact is reused by a rerun when its inputs are
+unchanged (datasets resume; models and reports are skipped when their
+``*.inputs.json`` matches).
+
+Two budgets: ``quick`` (the default; reduced sizes so the whole run fits in
+about 15 minutes on a 2-core CPU, each report states them) and ``paper`` (the
+paper's sizes: 1000 / 150 / 150 states, the paper's training schedules).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .cases import get_case
+from .dataset import generate_dataset, load_dataset
+from .game import SwarmGame
+
+__all__ = ["BUDGETS", "CaseBudget", "reproduce"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class CaseBudget:
+    """What one case study of ``reproduce`` runs, and with which budget."""
+
+    key: str  # directory name
+    case: str
+    alpha: float = 1.0
+    n_states: int = 100
+    pinn_preset: str = "quick"
+    pinn_overrides: dict[str, Any] = field(default_factory=dict)
+    pinn_supervised: bool = False
+    nashq: bool = False
+    nashq_preset: str = "quick"
+    nashq_overrides: dict[str, Any] = field(default_factory=dict)
+    n_gap: int | None = None
+    n_guided: int = 10
+    temperature_from: str | None = None  # key of a hot variant whose PINN joins Fig. 7
+    report: bool = True
+
+    def describe(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def _quick() -> list[CaseBudget]:
+    return [
+        CaseBudget(key="two-region", case="two-region", n_states=200,
+                   pinn_overrides={}, nashq=True, n_gap=40, n_guided=10),
+        CaseBudget(key="four-region-alpha20", case="four-region", alpha=20.0, n_states=20,
+                   pinn_overrides={"steps": 1500}, report=False),
+        CaseBudget(key="four-region", case="four-region", n_states=100,
+                   pinn_overrides={"steps": 2500}, nashq=True, n_gap=25, n_guided=10,
+                   temperature_from="four-region-alpha20"),
+        CaseBudget(key="four-region-alpha0.5", case="four-region", alpha=0.5, n_states=100,
+                   pinn_overrides={"steps": 1500}, n_gap=10, n_guided=0),
+        CaseBudget(key="ten-region", case="ten-region", n_states=40,
+                   pinn_overrides={"steps": 1500}, n_gap=8, n_guided=4),
+    ]
+
+
+def _paper() -> list[CaseBudget]:
+    return [
+        CaseBudget(key="two-region", case="two-region", n_states=1000, pinn_preset="paper",
+                   nashq=True, nashq_preset="paper", n_gap=None, n_guided=100),
+        CaseBudget(key="four-region-alpha20", case="four-region", alpha=20.0, n_states=150,
+                   pinn_preset="paper", report=False),
+        CaseBudget(key="four-region", case="four-region", n_states=150, pinn_preset="paper",
+                   nashq=True, nashq_preset="paper", n_guided=100,
+                   temperature_from="four-region-alpha20"),
+        CaseBudget(key="four-region-alpha0.5", case="four-region", alpha=0.5, n_states=150,
+                   pinn_preset="paper", n_guided=20),
+        CaseBudget(key="ten-region", case="ten-region", n_states=150, pinn_preset="paper",
+                   n_guided=20),
+    ]
+
+
+BUDGETS = {"quick": _quick, "paper": _paper}
+
+
+def _log(msg: str) -> None:
+    print(f"[reproduce {time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+
+
+def _inputs_match(path: Path, inputs: dict[str, Any]) -> bool:
+    side = path.with_name(path.name + ".inputs.json")
+    try:
+        return path.exists() and json.loads(side.read_text()) == json.loads(
+            json.dumps(inputs, default=str))
+    except (OSError, ValueError):
+        return False
+
+
+def _write_inputs(path: Path, inputs: dict[str, Any]) -> None:
+    path.with_name(path.name + ".inputs.json").write_text(
+        json.dumps(inputs, indent=2, default=str) + "\n")
+
+
+def _pinn(game: SwarmGame, b: CaseBudget, d: Path, data: Path | None, progress: bool) -> Any:
+    from pinn import load_model, preset, supervision_from_dataset, train
+
+    cfg = preset(b.pinn_preset, game).replace(**b.pinn_overrides)
+    path = d / "pinn.pt"
+    inputs = {"game": game.to_toml(), "config": cfg.to_dict(), "supervised": b.pinn_supervised}
+    if _inputs_match(path, inputs):
+        _log(f"{b.key}: reusing {path}")
+        return load_model(path), {"reused": True}
+    _log(f"{b.key}: training the PINN ({b.pinn_preset} preset, {cfg.total_steps} steps)")
+    sup = supervision_from_dataset(data, game) if (b.pinn_supervised and data) else None
+    ckpt = d / "pinn.ckpt"
+    res = train(game, cfg, data=sup, checkpoint=ckpt, resume=ckpt.exists(),
+                log_csv=d / "pinn_log.csv", progress=progress)
+    model = res.model()
+    model.save(path)
+    _write_inputs(path, inputs)
+    return model, {"reused": False, "steps": res.steps, "wall_s": res.wall_time_s}
+
+
+def _nashq(game: SwarmGame, b: CaseBudget, d: Path, progress: bool) -> Any:
+    import nashq
+
+    cfg = nashq.preset(b.nashq_preset, game).replace(**b.nashq_overrides)
+    path = d / "nashq.pt"
+    inputs = {"game": game.to_toml(), "config": cfg.to_dict()}
+    if _inputs_match(path, inputs):
+        _log(f"{b.key}: reusing {path}")
+        return nashq.load_model(path), {"reused": True}
+    _log(f"{b.key}: training the Nash-DQN ({b.nashq_preset} preset)")
+    ckpt = d / "nashq.ckpt"
+    res = nashq.train(game, cfg, checkpoint=ckpt, resume=ckpt.exists(),
+                      log_csv=d / "nashq_log.csv", progress=progress)
+    model = res.model()
+    model.save(path)
+    _write_inputs(path, inputs)
+    return model, {"reused": False, "wall_s": res.wall_time_s}
+
+
+def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None = None,
+              progress: bool | None = None, only: list[str] | None = None) -> dict[str, Any]:
+    """Run the whole study into ``out_dir``; write ``index.html``, ``index.md``, ``index.json``.
+
+    Parameters
+    ----------
+    mode : {"quick", "paper"}
+    workers : int, optional
+        Dataset worker processes (default: all cores).
+    only : list of str, optional
+        Run only these case keys (and the variants they need).
+    """
+    if mode not in BUDGETS:
+        raise ValueError(f"`mode` must be one of {sorted(BUDGETS)}; got {mode!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    prog = sys.stderr.isatty() if progress is None else progress
+    budgets = BUDGETS[mode]()
+    if only:
+        need = set(only) | {b.temperature_from for b in budgets if b.key in only and
+                            b.temperature_from}
+        budgets = [b for b in budgets if b.key in need]
+    t0 = time.perf_counter()
+    models: dict[str, Any] = {}
+    index: dict[str, Any] = {"mode": mode, "cases": {}}
+    for b in budgets:
+        tc = time.perf_counter()
+        d = out / b.key
+        d.mkdir(exist_ok=True)
+        game = get_case(b.case, alpha=b.alpha)
+        data = d / "ground_truth.h5"
+        _log(f"{b.key}: ground truth, {b.n_states} states")
+        gt = generate_dataset(game, data, n=b.n_states, seed=0, workers=workers,
+                              progress=prog)
+        pinn_model, pinn_info = _pinn(game, b, d, data, prog)
+        methods = {"PINN": pinn_model}
+        info: dict[str, Any] = {"budget": b.describe(), "pinn": pinn_info,
+                                "ground_truth_wall_s": gt["wall_s"]}
+        if b.nashq:
+            try:
+                q_model, q_info = _nashq(game, b, d, prog)
+                methods["Nash-DQN"] = q_model
+                info["nashq"] = q_info
+            except ImportError as exc:  # the baseline is optional
+                info["nashq"] = {"skipped": f"nashq unavailable: {exc}"}
+        models[b.key] = (game, pinn_model)
+        if b.report:
+            temp = {}
+            if b.temperature_from and b.temperature_from in models:
+                g2, m2 = models[b.temperature_from]
+                temp[f"PINN, alpha={g2.alpha:g}"] = (g2, m2)
+            report_dir = d / "report"
+            inputs = {"dataset": load_dataset(data).meta.get("game_toml"),
+                      "n": b.n_states, "budget": b.describe(),
+                      "models": {k: str((d / f).stat().st_mtime_ns) for k, f in
+                                 (("PINN", "pinn.pt"), ("Nash-DQN", "nashq.pt"))
+                                 if (d / f).exists()}}
+            metrics_path = report_dir / "metrics.json"
+            if _inputs_match(metrics_path, inputs):
+                _log(f"{b.key}: reusing the report")
+                metrics = json.loads(metrics_path.read_text())
+            else:
+                from .report import validate
+
+                _log(f"{b.key}: validation report")
+                metrics = validate(data, methods, report_dir, n_gap=b.n_gap,
+                                   n_guided=b.n_guided, temperature_methods=temp,
+                                   budgets={"mode": mode, **{k: v for k, v in b.describe()
+                                                           .items() if k != "key"}},
+                                   progress=prog)
+                _write_inputs(metrics_path, inputs)
+            info["metrics"] = {k: metrics[k] for k in ("case", "ground_truth", "methods",
+                                                       "guided_bvp", "game")}
+            info["report"] = f"{b.key}/report/report.html"
+        info["wall_s"] = time.perf_counter() - tc
+        index["cases"][b.key] = info
+        _log(f"{b.key}: done in {info['wall_s']:.0f} s")
+    index["wall_s"] = time.perf_counter() - t0
+    (out / "index.json").write_text(json.dumps(index, indent=2, default=str) + "\n")
+    _render_index(index, out)
+    _log(f"finished in {index['wall_s']:.0f} s: {out / 'index.html'}")
+    return index
+
+
+def _render_index(index: dict[str, Any], out: Path) -> None:
+    """Index page: links and a table of our numbers beside the paper's (labelled)."""
+    from .report import PAPER_REFERENCE
+    from .report.render import _fmt
+
+    head = ["case", "alpha", "quantity", "this run", "paper"]
+    rows: list[list[str]] = []
+    for key, info in index["cases"].items():
+        m = info.get("metrics")
+        if not m:
+            continue
+        case, alpha = m["case"], m["game"]["alpha"]
+        ref = PAPER_REFERENCE.get(case, {})
+        gt = m["ground_truth"]
+        rows.append([key, _fmt(alpha, 2), "mean V1 / V2 (ground truth)",
+                     _fmt(gt["mean_payoffs"]), _fmt(ref.get("mean_payoffs"), 3)])
+        rows.append([key, _fmt(alpha, 2), "certified / states (paper: BVP converged)",
+                     f"{gt['certified']} / {gt['n']}", str(ref.get("bvp_converged", "n/a"))])
+        for meth, r in m["methods"].items():
+            rows.append([key, _fmt(alpha, 2), f"{meth}: mean V̂ − V (P1 / P2)",
+                         _fmt(r["payoff_gap"]), _fmt(ref.get(meth), 4)])
+            rows.append([key, _fmt(alpha, 2), f"{meth}: Nash gap mean / max",
+                         f"{_fmt(r['nash_gap_mean'])} / {_fmt(r['nash_gap_max'])}",
+                         "not measured"])
+        gb = m.get("guided_bvp", {})
+        if gb.get("n"):
+            rows.append([key, _fmt(alpha, 2), "guided BVP: same equilibrium / trajectories",
+                         f"{gb['same_equilibrium']} / {gb['n']}", "97 / 100"])
+    md = [f"# swarmocp reproduce ({index['mode']} budgets)", "",
+          f"Total wall time {index['wall_s']:.0f} s. The paper column holds the paper's "
+          "published numbers (DESIGN.md §5); the four-region row of the paper most likely used "
+          "alpha = 0.5, so four-region is shown at both temperatures.", "",
+          "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    md += ["| " + " | ".join(r) + " |" for r in rows]
+    md += ["", "Reports:", ""]
+    for key, info in index["cases"].items():
+        if "report" in info:
+            md.append(f"- [{key}]({info['report']}) ({info['wall_s']:.0f} s)")
+    (out / "index.md").write_text("\n".join(md) + "\n", encoding="utf-8")
+    e = html.escape
+    table = ("<table><thead><tr>" + "".join(f"<th>{e(h)}</th>" for h in head) + "</tr></thead>"
+             "<tbody>" + "".join("<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>"
+                                 for r in rows) + "</tbody></table>")
+    links = "".join(f'<li><a href="{e(info["report"])}">{e(key)}</a> '
+                    f"({info['wall_s']:.0f} s)</li>"
+                    for key, info in index["cases"].items() if "report" in info)
+    page = (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>swarmocp "
+            f"reproduce</title><style>body{{font-family:sans-serif;max-width:1000px;margin:2em "
+            f"auto}}table{{border-collapse:collapse}}td,th{{border:1px solid #999;padding:4px 8px"
+            f"}}th{{background:#eee}}</style></head><body><h1>swarmocp reproduce "
+            f"({e(index['mode'])} budgets)</h1><p>Total wall time {index['wall_s']:.0f} s. The "
+            f"paper column holds the paper's published numbers; four-region is shown at alpha = "
+            f"1 and 0.5.</p>{table}<h2>Reports</h2><ul>{links}</ul></body></html>\n")
+    (out / "index.html").write_text(page, encoding="utf-8")
