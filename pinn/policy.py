@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -135,11 +136,15 @@ def load_model(path: str | Path, *, device: str | torch.device = "cpu") -> PINNM
     if not path.is_file():
         raise ValueError(f"model file {str(path)!r} does not exist")
     try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # pickle-protocol notices
+            blob = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ValueError(f"refusing to load {str(path)!r}: it is not a plain-data swarmocp "
-                         f"model file (weights_only unpickling rejected it: {first})") from None
+        lines = [ln.strip() for ln in str(exc).splitlines() if "Unsupported" in ln]
+        why = lines[0].rstrip(".") if lines else "it references code, not plain data"
+        raise ValueError(f"refusing to load {str(path)!r}: not a plain-data swarmocp model file "
+                         f"({why}); model files hold only tensors, TOML and JSON and are never "
+                         f"unpickled with code execution") from None
     except (RuntimeError, EOFError, OSError) as exc:
         raise ValueError(f"cannot read model file {str(path)!r}: {exc}") from None
     if not isinstance(blob, dict) or blob.get("format") != MODEL_FORMAT:
