@@ -1,0 +1,262 @@
+"""solve_open_loop: closed forms, exact re-simulation, certification, forced failures, CLI."""
+
+from __future__ import annotations
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+from swarmocp import (
+    Graph,
+    OpenLoopSchedule,
+    Status,
+    SwarmGame,
+    get_case,
+    nash_gap,
+    sample_states,
+    simulate,
+    solve_open_loop,
+)
+from swarmocp.cli import main
+from swarmocp.equilibrium import solve_bimatrix
+
+
+def closed_form(game: SwarmGame, a: float, b: float) -> float:
+    """DESIGN.md §1: d* = 1 - exp(-T u_max)(1 - |x0 - y0|), value d* tanh(alpha d*)."""
+    d = 1.0 - np.exp(-game.horizon * game.graph.u_max[0]) * (1.0 - abs(a - b))
+    return d * np.tanh(game.alpha * d)
+
+
+TWO_REGION_CONFIGS = [
+    dict(alpha=1.0, horizon=2.5, u_max=1.0),
+    dict(alpha=20.0, horizon=2.5, u_max=1.0),
+    dict(alpha=0.5, horizon=1.0, u_max=1.0),
+    dict(alpha=3.0, horizon=1.5, u_max=2.0),
+]
+
+
+def _two_region(alpha: float, horizon: float, u_max: float) -> SwarmGame:
+    return SwarmGame(graph=Graph.bidirected(2, [(0, 1)], u_max=u_max), horizon=horizon,
+                     alpha=alpha, name="two-region")
+
+
+def _check_two_region(cfg: dict, n: int, seed: int) -> None:
+    game = _two_region(**cfg)
+    rng = np.random.default_rng(seed)
+    for a, b in rng.random((n, 2)):
+        r = solve_open_loop(game, [a, 1 - a], [b, 1 - b])
+        assert r.success, r.message
+        assert r.status == Status.CERTIFIED_PURE
+        v = closed_form(game, a, b)
+        np.testing.assert_allclose(r.payoffs, [v, v], atol=1e-6)
+        traj = simulate(game, r.schedule, [a, 1 - a], [b, 1 - b])
+        np.testing.assert_allclose(traj.payoffs, r.payoffs, atol=1e-8)
+
+
+@pytest.mark.parametrize("cfg", TWO_REGION_CONFIGS)
+def test_two_region_closed_form(cfg):
+    _check_two_region(cfg, n=8, seed=0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cfg", TWO_REGION_CONFIGS)
+def test_two_region_closed_form_200_states(cfg):
+    _check_two_region(cfg, n=200, seed=1)
+
+
+def test_two_region_selects_the_payoff_dominant_equilibrium_and_reports_the_other():
+    game = get_case("two-region")
+    a, b = 0.3, 0.6
+    r = solve_open_loop(game, [a, 1 - a], [b, 1 - b])
+    assert r.success
+    # the crossing equilibrium d = 1 - exp(-T)(1 + |x0 - y0|) is found too, not selected
+    d = 1 - np.exp(-game.horizon) * (1 + abs(a - b))
+    assert len(r.alternatives) == 1
+    np.testing.assert_allclose(r.alternatives[0].payoffs, d * np.tanh(d), atol=1e-8)
+    assert r.payoffs.sum() > r.alternatives[0].payoffs.sum()
+    assert "largest J1 + J2" in r.diagnostics["selection_rule"]
+
+
+@pytest.mark.parametrize("case", ["four-region", "ten-region"])
+def test_success_resimulates_exactly_and_is_a_nash_equilibrium(case):
+    game = get_case(case)
+    x1, x2 = sample_states(game.n_vertices, 2, seed=11)
+    for i in range(2 if case == "four-region" else 1):
+        r = solve_open_loop(game, x1[i], x2[i])
+        assert r.success, r.message
+        assert r.nash_gap <= 1e-5
+        traj = simulate(game, r.schedule, x1[i], x2[i])
+        np.testing.assert_allclose(traj.payoffs, r.payoffs, atol=1e-8)
+        # an independent check of the certificate, with extra random starts
+        ng = nash_gap(game, x1[i], x2[i], r.schedule, n_random=4, seed=3)
+        assert ng.gap <= 1e-5
+        # returned trajectory: states and costates on the output grid
+        np.testing.assert_allclose(r.x1[-1], traj.x1[-1], atol=1e-12)
+        lam1_T = game.algebra.own_payoff_gradients(r.x1[-1], r.x2[-1])[0]
+        np.testing.assert_allclose(r.lam1[-1], lam1_T, atol=1e-12)
+        # bang-bang: every control at a bound
+        for u in (r.schedule.u1, r.schedule.u2):
+            assert np.all(np.isclose(u, 0.0) | np.isclose(u, 1.0))
+        # the PMP holds along the equilibrium: u = u_max where sigma > 0 (away from switches)
+        sig = game.algebra.switching(r.x1[:-1], r.lam1[:-1])
+        clear = np.abs(sig) > 1e-6
+        assert np.all((r.u1 > 0.5)[clear] == (sig > 0)[clear])
+
+
+def test_best_response_cycle_ends_in_a_certified_mixed_equilibrium():
+    """Dirichlet state seed 4 of four-region: best responses cycle, the double oracle mixes."""
+    from swarmocp import best_response
+
+    game = get_case("four-region")
+    x1, x2 = sample_states(4, 1, seed=4)
+    r = solve_open_loop(game, x1[0], x2[0])
+    assert r.success and r.status == Status.CERTIFIED_MIXED, r.message
+    assert "cycle" in r.message
+    assert r.equilibrium == "mixed"
+    p, q = r.probabilities1, r.probabilities2
+    assert len(p) >= 2 and len(q) >= 2
+    np.testing.assert_allclose([p.sum(), q.sum()], 1.0)
+    t = r.schedule.times
+    finals1, finals2, expected = [], [], np.zeros(2)
+    for a, pa in zip(r.strategies1, p, strict=True):
+        for b, qb in zip(r.strategies2, q, strict=True):
+            traj = simulate(game, OpenLoopSchedule(times=t, u1=a, u2=b), x1[0], x2[0])
+            expected += pa * qb * traj.payoffs
+            finals1.append(traj.x1[-1])
+            finals2.append(traj.x2[-1])
+    np.testing.assert_allclose(expected, r.payoffs, atol=1e-8)
+    # nobody gains against the opponent's mixture (independent best responses)
+    Y2 = np.array(finals2[:len(q)])
+    Y1 = np.array(finals1[::len(q)])
+    br1 = best_response(game, 1, x1[0], Y2, weights=q, n_random=3, seed=1)
+    br2 = best_response(game, 2, x2[0], Y1, weights=p, n_random=3, seed=1)
+    assert br1.payoff - r.payoffs[0] <= 1e-5
+    assert br2.payoff - r.payoffs[1] <= 1e-5
+
+
+def test_forced_failure_is_reported_as_failure():
+    game = get_case("four-region")
+    x1, x2 = sample_states(4, 1, seed=2)
+    r = solve_open_loop(game, x1[0], x2[0], guesses=("hold",), pmp_max_iter=0, max_rounds=1,
+                        double_oracle=False)
+    assert not r.success
+    assert r.status == Status.ITERATION_LIMIT
+    assert r.message.startswith("iteration limit reached")
+    assert "1 best-response rounds" in r.message
+    assert r.equilibrium == "none"
+    assert not r.certified
+
+
+def test_uncertified_candidate_is_judged_by_its_gap():
+    """certify=False: a PMP point that is not an equilibrium must not be a success."""
+    game = get_case("four-region")
+    x1, x2 = sample_states(4, 20, seed=0)
+    statuses = set()
+    for i in range(6):
+        r = solve_open_loop(game, x1[i], x2[i], certify=False, guesses=("gradient",))
+        assert r.success == (r.nash_gap <= 1e-5)
+        assert r.status in (Status.CERTIFIED_PURE, Status.NOT_CERTIFIED)
+        statuses.add(r.status)
+    assert Status.NOT_CERTIFIED in statuses  # PMP points are often not equilibria
+
+
+@pytest.mark.parametrize("case", ["two-region", "four-region"])
+def test_solve_bvp_agrees_with_shooting_where_both_certify_the_same_equilibrium(case):
+    game = get_case(case)
+    x1, x2 = sample_states(game.n_vertices, 2, seed=5)
+    agreed = 0
+    for i in range(2):
+        a = solve_open_loop(game, x1[i], x2[i])
+        b = solve_open_loop(game, x1[i], x2[i], method="solve_bvp",
+                            bvp_options={"sharpness": (10.0, 100.0, 1000.0)})
+        assert a.success and b.success, (a.message, b.message)
+        eqs = [a, *a.alternatives]
+        same = [e for e in eqs if np.max(np.abs(e.x1[-1] - b.x1[-1])) < 1e-4
+                and np.max(np.abs(e.x2[-1] - b.x2[-1])) < 1e-4]
+        if same:
+            np.testing.assert_allclose(same[0].payoffs, b.payoffs, atol=1e-4)
+            agreed += 1
+    assert agreed >= 1
+
+
+def test_solver_is_deterministic_and_result_pickles():
+    game = get_case("four-region")
+    x1, x2 = sample_states(4, 1, seed=7)
+    r1 = solve_open_loop(game, x1[0], x2[0])
+    r2 = pickle.loads(pickle.dumps(solve_open_loop(game, x1[0], x2[0])))
+    np.testing.assert_array_equal(r1.payoffs, r2.payoffs)
+    np.testing.assert_array_equal(r1.schedule.times, r2.schedule.times)
+    assert r1.status == r2.status
+
+
+def test_bimatrix_adapter_matching_pennies_and_selection():
+    A = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    sol = solve_bimatrix(A, -A)
+    np.testing.assert_allclose(sol.p, [0.5, 0.5], atol=1e-9)
+    np.testing.assert_allclose(sol.q, [0.5, 0.5], atol=1e-9)
+    # coordination game: two pure equilibria, the payoff-dominant one is selected
+    A = np.array([[2.0, 0.0], [0.0, 1.0]])
+    sol = solve_bimatrix(A, A)
+    np.testing.assert_allclose(sol.p, [1, 0])
+    assert sol.n_found == 2
+
+
+def test_malformed_input_raises():
+    game = get_case("four-region")
+    x = np.full(4, 0.25)
+    with pytest.raises(ValueError, match="method"):
+        solve_open_loop(game, x, x, method="newton")
+    with pytest.raises(ValueError, match="unknown option"):
+        solve_open_loop(game, x, x, tolerance=1e-3)
+    with pytest.raises(ValueError, match="tol"):
+        solve_open_loop(game, x, x, tol=-1.0)
+    with pytest.raises(ValueError, match="guesses"):
+        solve_open_loop(game, x, x, guesses=("magic",))
+    with pytest.raises(ValueError, match="x1_0"):
+        solve_open_loop(game, [0.5, 0.5], x)
+    with pytest.raises(ValueError, match="max_rounds"):
+        solve_open_loop(game, x, x, max_rounds=0)
+    with pytest.raises(TypeError, match="game"):
+        solve_open_loop("four-region", x, x)
+
+
+def test_cli_json_resimulates(capsys):
+    rc = main(["solve", "--case", "four-region", "--random", "--seed", "3", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == (0 if out["success"] else 1)
+    for key in ("success", "status", "message", "payoffs", "nash_gap", "wall_time_s", "t",
+                "u1", "u2", "equilibrium"):
+        assert key in out
+    game = get_case("four-region")
+    x1, x2 = sample_states(4, 1, seed=3)
+    assert out["equilibrium"] == "pure"
+    sched = OpenLoopSchedule(times=np.array(out["t"]), u1=np.array(out["u1"]),
+                             u2=np.array(out["u2"]))
+    traj = simulate(game, sched, x1[0], x2[0])
+    np.testing.assert_allclose(traj.payoffs, out["payoffs"], atol=1e-8)
+
+
+def test_cli_text_and_plot(tmp_path, capsys):
+    png = tmp_path / "d.png"
+    rc = main(["solve", "--case", "two-region", "--x1", "0.3,0.7", "--x2", "0.6,0.4",
+               "--alpha", "2", "--plot", str(png)])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "certified_pure" in out and "switches at" in out
+    assert png.stat().st_size > 1000
+
+
+@pytest.mark.parametrize("argv,match", [
+    (["solve", "--case", "two-region", "--x1", "0.3,0.8", "--x2", "0.5,0.5"], "sum to 1"),
+    (["solve", "--case", "two-region", "--x1", "a,b", "--x2", "0.5,0.5"], "--x1"),
+    (["solve", "--case", "two-region"], "--random"),
+    (["solve", "--case", "two-region", "--random", "--x1", "0.5,0.5"], "not both"),
+    (["solve", "--case", "nowhere", "--random"], "invalid choice"),
+    (["solve", "--case", "two-region", "--random", "--tol", "0"], "tol"),
+])
+def test_cli_bad_input_exits_2(argv, match, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert match in err and err.count("\n") == 1
