@@ -36,6 +36,7 @@ concentrating mass on each vertex).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -132,6 +133,18 @@ class NashGap:
 
 
 # --------------------------------------------------------------------------- objective
+@lru_cache(maxsize=64)
+def _vertex_extremals(game: SwarmGame) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """Per vertex ``j``, the control gathering as much mass as possible in ``j`` (cached)."""
+    out = []
+    for j in range(game.n_vertices):
+        t, u = extremal_control(game, np.eye(game.n_vertices)[j])
+        t.setflags(write=False)
+        u.setflags(write=False)
+        out.append((t, u))
+    return tuple(out)
+
+
 def _opponents(game: SwarmGame, y: np.ndarray, weights: np.ndarray | None
                ) -> tuple[np.ndarray, np.ndarray]:
     Y = np.atleast_2d(np.asarray(y, dtype=float))
@@ -238,7 +251,8 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
                   opponent_final_state: np.ndarray, *, weights: np.ndarray | None = None,
                   starts: list[tuple[np.ndarray, np.ndarray]] | None = None,
                   n_intervals: int = 24, n_local: int = 3, n_random: int = 0,
-                  max_iter: int = 60, n_polish: int = 4, seed: int = 0) -> BestResponse:
+                  max_iter: int = 60, n_polish: int = 4, n_polished: int | None = None,
+                  seed: int = 0) -> BestResponse:
     """Player ``player``'s best response to the opponent's final density (or a mixture of them).
 
     Parameters
@@ -264,7 +278,10 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
         L-BFGS-B iterations per start (0: no local optimization, only the
         starts and their bang-bang polishing, a cheap lower bound).
     n_polish : int
-        Rounds of exact bang-bang polishing after each local solve.
+        Rounds of exact bang-bang polishing of each start and each local solution.
+    n_polished : int, optional
+        Polish only the given starts and this many of the other starts (the
+        best by payoff); default all.
 
     Returns
     -------
@@ -299,17 +316,23 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
     grads.append(response_objective(game, x0, Y, w)[1])
     for c in grads:
         cands.append(extremal_control(game, c))
-    for j in range(M):
-        cands.append(extremal_control(game, np.eye(M)[j]))
+    cands.extend(_vertex_extremals(game))
     rng = np.random.default_rng(seed)
     for _ in range(n_random):
         cands.append(extremal_control(game, rng.normal(size=M)))
     vals: list[float] = []
-    polished = []
+    raw = []
     for t_s, u_s in cands:
         v, xT = _value(game, x0, Y, w, t_s, u_s)
         vals.append(v)
-        polished.append(_polish(game, x0, Y, w, t_s, u_s, v, xT, n_polish))
+        raw.append((v, t_s, u_s, xT))
+    # polish the given starts and the best n_polished others (all by default)
+    limit = len(cands) if n_polished is None else n_given + n_polished
+    rank = list(range(n_given)) + [int(k) for k in np.argsort(-np.array(vals[n_given:]),
+                                                                kind="stable") + n_given]
+    chosen = set(rank[:limit])
+    polished = [_polish(game, x0, Y, w, r[1], r[2], r[0], r[3], n_polish) if k in chosen else r
+                for k, r in enumerate(raw)]
     pv = np.array([p[0] for p in polished])
     best = polished[int(np.argmax(pv))]
     # local optimization from the given starts, then the best distinct polished others

@@ -84,60 +84,77 @@ class IterationOutcome:
 
 def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
                            s1: Strategy, s2: Strategy, *, tol: float = 1e-5,
-                           max_rounds: int = 30, br_options: dict[str, Any] | None = None,
+                           move_tol: float | None = None, max_rounds: int = 30,
+                           br_options: dict[str, Any] | None = None,
                            cheap_rounds: bool = True) -> IterationOutcome:
     """Alternate best responses from ``(s1, s2)`` until neither player gains more than ``tol``.
 
     Each round computes player 1's best response to player 2's final state
     (from several starts, including ``s1``) and moves if it gains more than
-    ``tol``; then player 2 likewise against the (possibly new) player 1. A
-    round in which neither moves certifies the pair: its best responses are
-    computed against the pair itself.
+    ``move_tol`` (default ``tol / 10``, so that the equilibrium returned is
+    more precise than the certificate requires); then player 2 likewise
+    against the (possibly new) player 1.
+
+    The certificate: a *full* round (best responses with local optimization)
+    in which player 1 does not move, so that both best responses are computed
+    against the same pair, and both gain at most ``tol``. The iteration stops
+    when a full round moves nobody; if it later cycles or reaches
+    ``max_rounds``, the last certified pair is returned.
 
     With ``cheap_rounds``, rounds use the cheap best response (starts and
-    bang-bang polishing only, ``max_iter=0``) until nobody moves; only then is
-    a full round (with local optimization: the certificate) run. A full round
-    in which someone moves returns to cheap rounds.
+    bang-bang polishing only) until nobody moves; then a full round is run. A
+    full round in which someone moves returns to cheap rounds.
     """
+    move_tol = tol / 10 if move_tol is None else move_tol
     full_opts = dict(br_options or {})
-    cheap_opts = {**full_opts, "max_iter": 0}
+    cheap_opts = {**full_opts, "max_iter": 0, "n_polished": 2}
     use_cheap = cheap_rounds and full_opts.get("max_iter", 1) != 0
     cheap = use_cheap
     pool1, pool2 = [s1], [s2]
     visited = [(s1.final, s2.final)]
     gains = np.full(2, np.inf)
     n_br = 0
+    cert: tuple[Strategy, Strategy, np.ndarray, int] | None = None
+
+    def finish(status: str, rnd: int, message: str) -> IterationOutcome:
+        if status != "certified" and cert is not None:
+            c1, c2, cg, crnd = cert
+            return IterationOutcome("certified", c1, c2, cg, rnd, pool1, pool2,
+                                    f"best responses gain at most {max(cg):.2e} in round "
+                                    f"{crnd} ({message})", n_br)
+        return IterationOutcome(status, s1, s2, gains.copy(), rnd, pool1, pool2, message, n_br)
+
     for rnd in range(1, max_rounds + 1):
-        moved = False
         opts = cheap_opts if cheap else full_opts
         J = _payoff(game, s1.final, s2.final)
         r1 = best_response(game, 1, x1_0, s2.final, starts=[(s1.times, s1.u)], **opts)
         n_br += 1
         gains[0] = r1.payoff - J[0]
         if not np.isfinite(r1.payoff):
-            return IterationOutcome("error", s1, s2, gains, rnd, pool1, pool2,
-                                    "non-finite best-response payoff", n_br)
-        if gains[0] > tol:
+            return finish("error", rnd, "non-finite best-response payoff")
+        moved1 = gains[0] > move_tol
+        before = (s1, s2)
+        if moved1:
             s1 = Strategy(r1.times, r1.controls, r1.final_state, f"BR1 round {rnd}")
             if _index(pool1, s1) < 0:
                 pool1.append(s1)
-            moved = True
         J = _payoff(game, s1.final, s2.final)
         r2 = best_response(game, 2, x2_0, s1.final, starts=[(s2.times, s2.u)], **opts)
         n_br += 1
         gains[1] = r2.payoff - J[1]
         if not np.isfinite(r2.payoff):
-            return IterationOutcome("error", s1, s2, gains, rnd, pool1, pool2,
-                                    "non-finite best-response payoff", n_br)
-        if gains[1] > tol:
+            return finish("error", rnd, "non-finite best-response payoff")
+        moved2 = gains[1] > move_tol
+        if not cheap and not moved1 and max(gains) <= tol:
+            cert = (before[0], before[1], gains.copy(), rnd)
+        if moved2:
             s2 = Strategy(r2.times, r2.controls, r2.final_state, f"BR2 round {rnd}")
             if _index(pool2, s2) < 0:
                 pool2.append(s2)
-            moved = True
-        if not moved and cheap:
-            cheap = False
-            continue
-        if not moved:
+        if not (moved1 or moved2):
+            if cheap:
+                cheap = False
+                continue
             return IterationOutcome("certified", s1, s2, gains.copy(), rnd, pool1, pool2,
                                     f"best responses gain at most {max(gains):.2e} after "
                                     f"{rnd} round(s)", n_br)
@@ -145,14 +162,12 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
         for k, (a, b) in enumerate(visited):
             if (np.max(np.abs(a - s1.final)) <= SAME_STATE_ATOL
                     and np.max(np.abs(b - s2.final)) <= SAME_STATE_ATOL):
-                return IterationOutcome("cycle", s1, s2, gains.copy(), rnd, pool1, pool2,
-                                        f"best responses returned in round {rnd} to the pair "
-                                        f"visited after round {k} (cycle of period "
-                                        f"{len(visited) - k})", n_br)
+                return finish("cycle", rnd, f"best responses returned in round {rnd} to the "
+                              f"pair visited after round {k} (cycle of period "
+                              f"{len(visited) - k})")
         visited.append((s1.final, s2.final))
-    return IterationOutcome("limit", s1, s2, gains.copy(), max_rounds, pool1, pool2,
-                            f"no fixed point within {max_rounds} best-response rounds "
-                            f"(last gains {gains[0]:.2e}, {gains[1]:.2e})", n_br)
+    return finish("limit", max_rounds, f"no fixed point within {max_rounds} best-response "
+                  f"rounds (last gains {gains[0]:.2e}, {gains[1]:.2e})")
 
 
 # --------------------------------------------------------------------------- bimatrix games

@@ -95,7 +95,7 @@ def _check_options(method: str, options: dict[str, Any]) -> dict[str, Any]:
 
 
 #: Equilibria whose final states differ by less than this (max norm) count as one.
-SAME_EQUILIBRIUM_ATOL = 1e-4
+SAME_EQUILIBRIUM_ATOL = 5e-3
 
 
 def _same(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray],

@@ -21,7 +21,6 @@ reachable set.
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .game import SwarmGame
 
@@ -38,7 +37,7 @@ __all__ = [
 ]
 
 _TAYLOR_ORDER = 12
-_ROOT_ORDER = 16
+_ROOT_ORDER = 12
 
 
 def expm_batch(A: np.ndarray) -> np.ndarray:
@@ -141,6 +140,52 @@ def _powers(game: SwarmGame, pat: np.ndarray, delta: float, n: int) -> np.ndarra
     return out
 
 
+class _series:
+    """``s -> expm(s A) v`` by its Taylor series (exact to rounding for ``s |A| <= 1/4``)."""
+
+    def __init__(self, A: np.ndarray, v: np.ndarray):
+        V = [v]
+        for k in range(1, _ROOT_ORDER + 1):
+            V.append(A @ V[-1] / k)
+        self.V = np.array(V)
+
+    def __call__(self, s: float) -> np.ndarray:
+        return np.polyval(self.V[::-1], s)
+
+
+def _horner(coef: list[float], s: float) -> float:
+    out = 0.0
+    for c in coef:
+        out = out * s + c
+    return out
+
+
+def _bracketed_root(coef: list[float], a: float, b: float, fa: float, fb: float,
+                    xtol: float) -> float:
+    """Root of a polynomial with a sign change on ``[a, b]`` (Illinois regula falsi)."""
+    side = 0
+    for _ in range(200):
+        if b - a <= xtol:
+            break
+        m = (a * fb - b * fa) / (fb - fa)
+        if not a < m < b:
+            m = 0.5 * (a + b)
+        fm = _horner(coef, m)
+        if fm == 0.0:
+            return m
+        if (fm > 0) == (fb > 0):
+            b, fb = m, fm
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        else:
+            a, fa = m, fm
+            if side == 1:
+                fb *= 0.5
+            side = 1
+    return 0.5 * (a + b) if abs(fa) > 0 and abs(fb) > 0 else (a if fa == 0 else b)
+
+
 def extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
                      max_switches: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The bang-bang control maximizing ``c . x(T)``, with exact switching times.
@@ -150,7 +195,7 @@ def extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
     (ties: the backward derivative decides, then the current arc is kept).
     Sign changes of ``lam_t - lam_s`` are detected on steps of ``T / n_steps``
     (evaluated at once from cached powers of the step's exact flow); each
-    switching time is then located by Brent's method on the exact flow (to
+    switching time is then located by regula falsi on the exact flow (to
     ~1e-15 T). Two switches of one edge within a single step would be missed;
     the control returned is admissible regardless, and callers evaluate it
     exactly.
@@ -195,10 +240,13 @@ def extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
     n_sw = 0
     while t > 1e-15 * T:
         n_rem = int(np.ceil(t / delta - 1e-9))
-        Qp = _powers(game, pat, delta, n_steps)[:n_rem - 1]
         AT = generator_T(pat)
-        lam_end = expm_batch(AT * t) @ lam
-        L = np.concatenate([Qp @ lam, lam_end[None]]) if n_rem > 1 else lam_end[None]
+        Qp = _powers(game, pat, delta, n_steps)[:n_rem - 1]
+        # the last point (t = 0) from the last full step by the exact series of the remainder
+        L_full = Qp @ lam if n_rem > 1 else np.empty((0, lam.size))
+        base = L_full[-1] if n_rem > 1 else lam
+        lam_end = _series(AT, base)(t - (n_rem - 1) * delta)
+        L = np.concatenate([L_full, lam_end[None]])
         dl = L @ D
         band = np.abs(dl) <= tie
         newpat = np.where(band, pat[None, :], dl > tie) & active
@@ -213,26 +261,22 @@ def extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
         lam_b = L[j]
         flipped = np.flatnonzero(newpat[j] != pat)
         dl_a = lam_a @ D
-        # Within one step, lam(s) = sum_k s^k / k! AT^k lam_a exactly (s |AT| <= 1/4, so the
-        # series to order 16 is exact to rounding): the differences are polynomials in s.
-        V = [lam_a]
-        for k in range(1, _ROOT_ORDER + 1):
-            V.append(AT @ V[-1] / k)
-        V = np.array(V)  # (order+1, M): lam(s) = sum_k s^k V[k]
-        Pd = V @ D  # (order+1, E)
+        # Within one step lam(s) = sum_k s^k AT^k lam_a / k! (s |AT| <= 1/4: the series to
+        # order 12 is exact to rounding), so the differences are polynomials in s.
+        ser = _series(AT, lam_a)
+        Pd = ser.V @ D  # (order+1, E)
         best = step
         for e in flipped:
-            coef = Pd[::-1, e]
-            fa, fb = dl_a[e], float(np.polyval(coef, step))
+            coef = [float(v) for v in Pd[::-1, e]]
+            fa, fb = float(dl_a[e]), _horner(coef, step)
             if fa == 0.0:
                 root = 0.0
-            elif np.sign(fa) == np.sign(fb):
+            elif (fa > 0) == (fb > 0):
                 continue
             else:
-                root = brentq(lambda s, c=coef: float(np.polyval(c, s)), 0.0, step,
-                              xtol=1e-15 * T, rtol=4 * np.finfo(float).eps)
+                root = _bracketed_root(coef, 0.0, step, fa, fb, 1e-15 * T)
             best = min(best, root)
-        lam = np.polyval(V[::-1], best) if best < step else lam_b
+        lam = ser(best) if best < step else lam_b
         t = t_a - best
         arcs_u.append(np.where(pat, hi, lo))
         arcs_t.append(t)
