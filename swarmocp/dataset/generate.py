@@ -146,7 +146,10 @@ def _run_serial(tasks, submit_args):
 
 
 def _run_pool(tasks, submit_args, workers: int):
-    ctx = get_context("spawn")
+    # forkserver: workers fork from a clean server process that has already imported the
+    # solver, so they start in milliseconds without inheriting this process's threads.
+    ctx = get_context("forkserver")
+    ctx.set_forkserver_preload(["swarmocp.dataset.sample", "swarmocp.solve"])
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
         pending = set()
         it = iter(tasks)
