@@ -266,15 +266,16 @@ def _support_batch(A: np.ndarray, B: np.ndarray
     """All candidate equilibria in enumeration order: ``S1 (K, N, n)``, ``S2 (K, N, m)``,
     ``found (K, N)`` and their values ``(K, N, 2)``."""
     tab = _support_tables(*A.shape[1:])
-    s1, ok1 = _solve_many(np.einsum("kir,brc->bkic", tab.D1, np.swapaxes(B, 1, 2)) + tab.U1)
-    s2, ok2 = _solve_many(np.einsum("kir,brc->bkic", tab.D2, A) + tab.U2)
+    BT = np.swapaxes(B, 1, 2)
+    s1, ok1 = _solve_many(np.matmul(tab.D1[None], BT[:, None]) + tab.U1)  # (N, K, n)
+    s2, ok2 = _solve_many(np.matmul(tab.D2[None], A[:, None]) + tab.U2)  # (N, K, m)
     on1, on2 = tab.on1, tab.on2
     ok = ok1 & ok2 & np.all(s1 >= 0, axis=-1) & np.all(s2 >= 0, axis=-1)
     ok &= np.all(np.where(on1, s1 > SUPPORT_TOL, s1 <= SUPPORT_TOL), axis=-1)
     ok &= np.all(np.where(on2, s2 > SUPPORT_TOL, s2 <= SUPPORT_TOL), axis=-1)
     # nashpy's exact best-response test: the best pure payoff is attained on the support.
-    rp = np.einsum("bij,bkj->bki", A, s2)
-    cp = np.einsum("bij,bki->bkj", B, s1)
+    rp = np.matmul(s2, np.swapaxes(A, 1, 2))  # (N, K, n): payoff of each row
+    cp = np.matmul(s1, B)  # (N, K, m)
     ok &= rp.max(-1) == np.where(on1, rp, -np.inf).max(-1)
     ok &= cp.max(-1) == np.where(on2, cp, -np.inf).max(-1)
     S1, S2, found = np.swapaxes(s1, 0, 1), np.swapaxes(s2, 0, 1), ok.T

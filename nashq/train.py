@@ -193,8 +193,9 @@ def train(game: SwarmGame, config: NashQConfig | None = None, *, out: str | Path
                    "return2": float(rewards[:, 1].mean()), "stage_fallback": fallback,
                    "wall_s": time.perf_counter() - start}
             history.append(row)
-            if writer is not None:
+            if writer is not None and log_file is not None:
                 writer.writerow(row)
+                log_file.flush()
             bar.update(1)
             bar.set_postfix(eps=f"{eps:.2f}", ret=f"{row['return1']:.3f}")
             if (outdir is not None and cfg.checkpoint_every

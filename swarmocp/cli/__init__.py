@@ -20,7 +20,8 @@ __all__ = ["CLIError", "build_parser", "entry_point", "main"]
 
 #: Subcommand modules, in ``--help`` order. Optional-dependency commands
 #: import torch and friends inside ``run`` only.
-COMMANDS = ("cases", "show", "export", "solve", "dataset", "train_pinn", "validate", "reproduce")
+COMMANDS = ("cases", "show", "export", "solve", "dataset", "train_pinn", "train_nashq", "validate",
+            "reproduce")
 
 
 class _Parser(argparse.ArgumentParser):
