@@ -32,6 +32,7 @@ import numpy as np
 
 from .equilibrium import Strategy
 from .game import SwarmGame
+from .policy import OpenLoopSchedule
 from .sweep import extremal_control
 
 __all__ = ["ShootingOutcome", "initial_guess", "shoot"]
@@ -54,17 +55,31 @@ def _grads(game: SwarmGame, y1: np.ndarray, y2: np.ndarray) -> tuple[np.ndarray,
     return np.asarray(a, float), np.asarray(b, float)
 
 
-def initial_guess(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, kind: str
-                  ) -> tuple[Strategy, Strategy]:
+def initial_guess(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
+                  kind: str | OpenLoopSchedule) -> tuple[Strategy, Strategy]:
     """A starting strategy pair.
 
     ``"gradient"``: each player's extremal for its payoff gradient at the
     initial densities (each separates from the other as if the other stayed);
     ``"hold"``: both hold ``u_min``; ``"reverse"``: extremals for the negated
     gradients (a crossing start, which finds the other equilibria of
-    two-region).
+    two-region). An :class:`~swarmocp.OpenLoopSchedule` starts from its
+    controls (clipped into the control box).
     """
     T = game.horizon
+    if isinstance(kind, OpenLoopSchedule):
+        t = np.asarray(kind.times, dtype=float)
+        if kind.u1.shape[1] != game.n_edges:
+            raise ValueError(f"guess schedule must have {game.n_edges} controls per interval; "
+                             f"got {kind.u1.shape[1]}")
+        if abs(t[0]) > 1e-9 or abs(t[-1] - T) > 1e-9 * max(1.0, T):
+            raise ValueError(f"guess schedule must span [0, T] = [0, {T}]; got "
+                             f"[{t[0]}, {t[-1]}]")
+        t = t.copy()
+        t[0], t[-1] = 0.0, T
+        lo, hi = game.graph.u_min_array, game.graph.u_max_array
+        return (Strategy.of(game, x1_0, t, np.clip(kind.u1, lo, hi), "schedule"),
+                Strategy.of(game, x2_0, t, np.clip(kind.u2, lo, hi), "schedule"))
     if kind == "hold":
         u = game.graph.u_min_array[None, :]
         t = np.array([0.0, T])

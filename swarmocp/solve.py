@@ -62,7 +62,7 @@ _DEFAULTS: dict[str, Any] = {
 }
 
 
-def _check_options(method: str, options: dict[str, Any]) -> dict[str, Any]:
+def _check_options(game: SwarmGame, method: str, options: dict[str, Any]) -> dict[str, Any]:
     if method not in METHODS:
         raise ValueError(f"`method` must be one of {METHODS}; got {method!r}")
     unknown = set(options) - set(_DEFAULTS)
@@ -82,6 +82,15 @@ def _check_options(method: str, options: dict[str, Any]) -> dict[str, Any]:
                           for g in guesses):
         raise ValueError(f"`guesses` must be a non-empty sequence of {GUESSES} or "
                          f"OpenLoopSchedule objects; got {opts['guesses']!r}")
+    for g in guesses:
+        if isinstance(g, OpenLoopSchedule):
+            T = game.horizon
+            if g.u1.shape[1] != game.n_edges:
+                raise ValueError(f"a guess schedule must have {game.n_edges} controls per "
+                                 f"interval (one per edge); got {g.u1.shape[1]}")
+            if abs(g.times[0]) > 1e-9 or abs(g.times[-1] - T) > 1e-9 * max(1.0, T):
+                raise ValueError(f"a guess schedule must span [0, T] = [0, {T}]; got "
+                                 f"[{g.times[0]}, {g.times[-1]}]")
     opts["guesses"] = guesses
     for key, low in (("max_rounds", 1), ("max_oracle", 1), ("pmp_max_iter", 0),
                      ("output_points", 2)):
@@ -192,13 +201,10 @@ def _candidates(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, method: str
                 opts: dict[str, Any], diagnostics: dict[str, Any]) -> list[dict[str, Any]]:
     out: list[dict[str, Any]] = []
     records = []
-    for guess in opts["guesses"]:
-        if isinstance(guess, OpenLoopSchedule):  # e.g. a PINN's closed-loop controls
-            s1 = Strategy.of(game, x1_0, guess.times, guess.u1, "schedule")
-            s2 = Strategy.of(game, x2_0, guess.times, guess.u2, "schedule")
-            guess = "schedule"
-        else:
-            s1, s2 = initial_guess(game, x1_0, x2_0, guess)
+    for k, spec in enumerate(opts["guesses"]):
+        # a schedule guess is e.g. a PINN's closed-loop controls
+        guess = spec if isinstance(spec, str) else f"schedule {k}"
+        s1, s2 = initial_guess(game, x1_0, x2_0, spec)
         if method == "shooting":
             if opts["pmp_max_iter"] > 0:
                 sh = shoot(game, x1_0, x2_0, s1, s2, max_iter=opts["pmp_max_iter"])
@@ -240,10 +246,10 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
         How PMP candidates are computed (certification is the same).
     tol : float, default 1e-5
         Nash-gap tolerance of the certificate.
-    guesses : sequence of {"gradient", "hold", "reverse"}, default ("gradient", "reverse")
-        Initial guesses, in order of preference. An :class:`OpenLoopSchedule`
-        (e.g. ``trajectory.schedule()`` of a closed-loop rollout) is used as a
-        guess too (labelled ``"schedule"``).
+    guesses : sequence of {"gradient", "hold", "reverse"} or OpenLoopSchedule
+        Initial guesses, in order of preference (default ``("gradient", "reverse")``).
+        A schedule (e.g. ``trajectory.schedule()`` of a policy rollout) starts
+        from its controls, clipped into the box; labelled ``"schedule k"``.
     certify : bool, default True
         False: no best-response iteration; the first candidate's Nash gap is
         computed and the status says whether it happens to be below ``tol``.
@@ -277,7 +283,7 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
     if x1.ndim != 1 or x2.ndim != 1:
         raise ValueError(f"`x1_0` and `x2_0` must be single densities of shape "
                          f"({game.n_vertices},); got {x1.shape} and {x2.shape}")
-    opts = _check_options(method, options)
+    opts = _check_options(game, method, options)
     tol = float(opts["tol"])
     br_opts = dict(opts["br_options"] or {})
     diagnostics: dict[str, Any] = {"method": method, "tol": tol,
@@ -335,7 +341,9 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[s
             continue
         fail = {"status": it.status, "message": it.message, "s1": it.s1, "s2": it.s2,
                 "gains": it.gains, "guess": cand["guess"]}
-        if it.status in ("cycle", "limit") and opts["double_oracle"]:
+        # the double oracle runs only while nothing is certified (a pure equilibrium is
+        # preferred anyway, and one mixed equilibrium is enough)
+        if it.status in ("cycle", "limit") and opts["double_oracle"] and not found:
             do = double_oracle(game, x1, x2, it.pool1, it.pool2, tol=tol,
                                max_iter=opts["max_oracle"], br_options=br_opts)
             rounds[-1]["double_oracle"] = {"certified": do.certified, "message": do.message,

@@ -181,6 +181,16 @@ def test_solve_bvp_agrees_with_shooting_where_both_certify_the_same_equilibrium(
     assert agreed >= 1
 
 
+def test_schedule_guess_from_a_rollout_reaches_the_same_equilibrium():
+    game = get_case("four-region")
+    x1, x2 = sample_states(4, 1, seed=0)
+    r0 = solve_open_loop(game, x1[0], x2[0])
+    rollout = simulate(game, r0.schedule, x1[0], x2[0], substeps=5)
+    r = solve_open_loop(game, x1[0], x2[0], guesses=[rollout.schedule()])
+    assert r.success and r.diagnostics["selected"] == "schedule 0"
+    np.testing.assert_allclose(r.payoffs, r0.payoffs, atol=1e-4)
+
+
 def test_solver_is_deterministic_and_result_pickles():
     game = get_case("four-region")
     x1, x2 = sample_states(4, 1, seed=7)
@@ -216,6 +226,9 @@ def test_malformed_input_raises():
         solve_open_loop(game, x, x, guesses=("magic",))
     with pytest.raises(ValueError, match="x1_0"):
         solve_open_loop(game, [0.5, 0.5], x)
+    bad = OpenLoopSchedule(times=np.array([0.0, 1.0]), u1=np.zeros((1, 4)), u2=np.zeros((1, 4)))
+    with pytest.raises(ValueError, match="span"):
+        solve_open_loop(game, x, x, guesses=[bad])
     with pytest.raises(ValueError, match="max_rounds"):
         solve_open_loop(game, x, x, max_rounds=0)
     with pytest.raises(TypeError, match="game"):
