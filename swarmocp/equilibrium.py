@@ -32,6 +32,10 @@ from .sweep import flows, forward
 __all__ = ["BimatrixSolution", "Strategy", "double_oracle", "iterate_best_responses",
            "solve_bimatrix"]
 
+#: Largest pool size solved by nashpy's support enumeration (7x7 takes ~2 s, 8x8 ~7 s);
+#: larger restricted games use Lemke-Howson from every initial label.
+_SUPPORT_ENUMERATION_MAX = 5
+
 #: Final states closer than this (max norm) are the same strategy outcome.
 SAME_STATE_ATOL = 1e-9
 
@@ -193,7 +197,8 @@ def solve_bimatrix(A: np.ndarray, B: np.ndarray) -> BimatrixSolution:
 
     Selection rule: among the equilibria found, the one with the largest sum of
     expected payoffs (ties: the first found). nashpy's support enumeration is
-    used for pools up to 8x8, then Lemke-Howson from every initial label.
+    used for pools up to 5x5 (it is exponential in the pool size), otherwise
+    Lemke-Howson from every initial label.
     Degenerate games make nashpy warn and may hide equilibria; every candidate
     is therefore re-checked (no profitable pure deviation, to 1e-10) and
     warnings are silenced. A pure equilibrium is always looked for first by
@@ -218,7 +223,7 @@ def solve_bimatrix(A: np.ndarray, B: np.ndarray) -> BimatrixSolution:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
-                if max(m, n) <= 8:
+                if max(m, n) <= _SUPPORT_ENUMERATION_MAX:
                     cands = [(np.asarray(p, float), np.asarray(q, float))
                              for p, q in game.support_enumeration()]
                     method = "support enumeration"
