@@ -49,6 +49,7 @@ from .sweep import (
     compress,
     expm_batch,
     extremal_control,
+    final_state,
     flows,
     forward,
     merge_times,
@@ -228,7 +229,7 @@ class _GridProblem:
 
 def _value(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, times: np.ndarray,
            u: np.ndarray) -> tuple[float, np.ndarray]:
-    xT = forward(flows(game, times, u), x0)[-1]
+    xT = final_state(game, times, u, x0)
     return response_objective(game, xT, Y, w)[0], xT
 
 

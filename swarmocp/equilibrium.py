@@ -27,7 +27,7 @@ import numpy as np
 
 from .bestresponse import best_response
 from .game import SwarmGame
-from .sweep import flows, forward
+from .sweep import final_state
 
 __all__ = ["BimatrixSolution", "Strategy", "double_oracle", "iterate_best_responses",
            "solve_bimatrix"]
@@ -54,7 +54,7 @@ class Strategy:
            origin: str = "") -> Strategy:
         times = np.asarray(times, dtype=float)
         u = np.asarray(u, dtype=float)
-        return cls(times, u, forward(flows(game, times, u), x0)[-1], origin)
+        return cls(times, u, final_state(game, times, u, x0), origin)
 
 
 def _payoff(game: SwarmGame, y1: np.ndarray, y2: np.ndarray) -> np.ndarray:
@@ -72,7 +72,7 @@ def _index(pool: list[Strategy], s: Strategy) -> int:
 class IterationOutcome:
     """Result of :func:`iterate_best_responses`.
 
-    ``status``: ``"certified"``, ``"cycle"``, ``"limit"`` or ``"error"``.
+    ``status``: ``"certified"``, ``"cycle"``, ``"limit"``, ``"known"`` or ``"error"``.
     """
 
     status: str
@@ -90,14 +90,17 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
                            s1: Strategy, s2: Strategy, *, tol: float = 1e-5,
                            move_tol: float | None = None, max_rounds: int = 30,
                            br_options: dict[str, Any] | None = None,
-                           cheap_rounds: bool = True) -> IterationOutcome:
+                           cheap_rounds: bool = True,
+                           known: list[tuple[np.ndarray, np.ndarray]] | None = None,
+                           known_atol: float = 5e-3) -> IterationOutcome:
     """Alternate best responses from ``(s1, s2)`` until neither player gains more than ``tol``.
 
     Each round computes player 1's best response to player 2's final state
     (from several starts, including ``s1``) and moves if it gains more than
-    ``move_tol`` (default ``tol / 10``, so that the equilibrium returned is
-    more precise than the certificate requires); then player 2 likewise
-    against the (possibly new) player 1.
+    the round's threshold; then player 2 likewise against the (possibly new)
+    player 1. Cheap rounds (below) move above ``move_tol`` (default ``tol /
+    10``, so that the equilibrium returned is more precise than the
+    certificate requires), full rounds above ``tol``.
 
     The certificate: a *full* round (best responses with local optimization)
     in which player 1 does not move, so that both best responses are computed
@@ -108,6 +111,9 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
     With ``cheap_rounds``, rounds use the cheap best response (starts and
     bang-bang polishing only) until nobody moves; then a full round is run. A
     full round in which someone moves returns to cheap rounds.
+
+    ``known``: final-state pairs of equilibria certified before; reaching one
+    (within ``known_atol``) stops the iteration with status ``"known"``.
     """
     move_tol = tol / 10 if move_tol is None else move_tol
     full_opts = dict(br_options or {})
@@ -136,7 +142,9 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
         gains[0] = r1.payoff - J[0]
         if not np.isfinite(r1.payoff):
             return finish("error", rnd, "non-finite best-response payoff")
-        moved1 = gains[0] > move_tol
+        # cheap rounds move above move_tol (precision); a full round moves only above tol
+        threshold = move_tol if cheap else tol
+        moved1 = gains[0] > threshold
         before = (s1, s2)
         if moved1:
             s1 = Strategy(r1.times, r1.controls, r1.final_state, f"BR1 round {rnd}")
@@ -148,7 +156,7 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
         gains[1] = r2.payoff - J[1]
         if not np.isfinite(r2.payoff):
             return finish("error", rnd, "non-finite best-response payoff")
-        moved2 = gains[1] > move_tol
+        moved2 = gains[1] > threshold
         if not cheap and not moved1 and max(gains) <= tol:
             cert = (before[0], before[1], gains.copy(), rnd)
         if moved2:
@@ -163,6 +171,12 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
                                     f"best responses gain at most {max(gains):.2e} after "
                                     f"{rnd} round(s)", n_br)
         cheap = use_cheap
+        for a, b in known or []:
+            if (np.max(np.abs(a - s1.final)) <= known_atol
+                    and np.max(np.abs(b - s2.final)) <= known_atol):
+                return IterationOutcome("known", s1, s2, gains.copy(), rnd, pool1, pool2,
+                                        f"reached an equilibrium found before in round {rnd}",
+                                        n_br)
         for k, (a, b) in enumerate(visited):
             if (np.max(np.abs(a - s1.final)) <= SAME_STATE_ATOL
                     and np.max(np.abs(b - s2.final)) <= SAME_STATE_ATOL):

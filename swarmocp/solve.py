@@ -325,8 +325,10 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[s
         if any(_same((e["s1"].final, e["s2"].final), (cand["s1"].final, cand["s2"].final))
                for e in found if e["kind"] == "pure"):
             continue
+        known = [(e["s1"].final, e["s2"].final) for e in found if e["kind"] == "pure"]
         it = iterate_best_responses(game, x1, x2, cand["s1"], cand["s2"], tol=tol,
-                                    max_rounds=opts["max_rounds"], br_options=br_opts)
+                                    max_rounds=opts["max_rounds"], br_options=br_opts,
+                                    known=known, known_atol=SAME_EQUILIBRIUM_ATOL)
         rounds.append({"guess": cand["guess"], "status": it.status, "rounds": it.rounds,
                        "gains": it.gains.tolist(), "message": it.message,
                        "best_responses": it.n_best_responses})
@@ -338,6 +340,8 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[s
                                                        (it.s1.final, it.s2.final))
                        for e in found):
                 found.append(eq)
+            continue
+        if it.status == "known":
             continue
         fail = {"status": it.status, "message": it.message, "s1": it.s1, "s2": it.s2,
                 "gains": it.gains, "guess": cand["guess"]}

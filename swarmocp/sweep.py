@@ -29,6 +29,7 @@ __all__ = [
     "compress",
     "expm_batch",
     "extremal_control",
+    "final_state",
     "flows",
     "forward",
     "merge_times",
@@ -118,39 +119,73 @@ def compress(times: np.ndarray, u: np.ndarray, tol: float = 1e-14) -> tuple[np.n
     return new_t, u[keep]
 
 
-_POWERS: dict[tuple, np.ndarray] = {}
-_POWERS_MAX = 4096
+_PATTERNS: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_PATTERNS_MAX = 4096
+_ORDERS = np.arange(12 + 1)
 
 
-def _powers(game: SwarmGame, pat: np.ndarray, delta: float, n: int) -> np.ndarray:
-    """``expm(j delta A(u)^T)`` for ``j = 1..n`` (cached per game and bang-bang pattern)."""
+def _pattern_data(game: SwarmGame, pat: np.ndarray, delta: float, n: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For one bang-bang pattern (cached per game): ``A(u)^T``, the step flows
+    ``expm(j delta A^T)`` for ``j = 1..n`` and the Taylor terms ``(A^T)^k / k!``."""
     key = (game, pat.tobytes(), delta, n)
-    out = _POWERS.get(key)
+    out = _PATTERNS.get(key)
     if out is None:
         g = game.graph
         AT = g.generator(np.where(pat, g.u_max_array, g.u_min_array)).T
         Q = expm_batch(AT * delta)
-        out = np.empty((n, *Q.shape))
-        out[0] = Q
+        P = np.empty((n, *Q.shape))
+        P[0] = Q
         for j in range(1, n):
-            out[j] = out[j - 1] @ Q
-        if len(_POWERS) >= _POWERS_MAX:
-            _POWERS.clear()
-        _POWERS[key] = out
+            P[j] = P[j - 1] @ Q
+        terms = np.empty((_ROOT_ORDER + 1, *AT.shape))
+        terms[0] = np.eye(AT.shape[0])
+        for k in range(1, _ROOT_ORDER + 1):
+            terms[k] = terms[k - 1] @ AT / k
+        if len(_PATTERNS) >= _PATTERNS_MAX:
+            _PATTERNS.clear()
+        out = (AT, P, terms)
+        _PATTERNS[key] = out
     return out
 
 
 class _series:
     """``s -> expm(s A) v`` by its Taylor series (exact to rounding for ``s |A| <= 1/4``)."""
 
-    def __init__(self, A: np.ndarray, v: np.ndarray):
-        V = [v]
-        for k in range(1, _ROOT_ORDER + 1):
-            V.append(A @ V[-1] / k)
-        self.V = np.array(V)
+    def __init__(self, terms: np.ndarray, v: np.ndarray):
+        self.V = terms @ v  # (order + 1, M)
 
     def __call__(self, s: float) -> np.ndarray:
-        return np.polyval(self.V[::-1], s)
+        return (s ** _ORDERS) @ self.V
+
+
+def final_state(game: SwarmGame, times: np.ndarray, u: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """``x(T)`` under a piecewise-constant control, exactly.
+
+    Bang-bang arcs (every rate at a bound) reuse the cached step flows of their
+    pattern plus the series for the remainder; other arcs use :func:`flows`.
+    """
+    g = game.graph
+    lo, hi = g.u_min_array, g.u_max_array
+    u = np.asarray(u, dtype=float)
+    at_hi = u == hi
+    if not np.all(at_hi | (u == lo)):
+        return forward(flows(game, times, u), x0)[-1]
+    T = game.horizon
+    rate = float(np.max(np.abs(g.generator(hi)).sum(axis=0)))
+    n_steps = max(128, int(np.ceil(T * rate / 0.25)))
+    delta = T / n_steps
+    x = np.asarray(x0, dtype=float)
+    active = hi > lo
+    for k, h in enumerate(np.diff(np.asarray(times, dtype=float))):
+        _, P, terms = _pattern_data(game, at_hi[k] & active, delta, n_steps)
+        j = min(int(h / delta), n_steps)
+        if j > 0:
+            x = x @ P[j - 1]  # expm(j delta A) x = (expm(j delta A^T))^T x
+        r = h - j * delta
+        if r > 0:
+            x = (r ** _ORDERS) @ (x @ terms)
+    return x
 
 
 def _horner(coef: list[float], s: float) -> float:
@@ -240,20 +275,23 @@ def extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
     n_sw = 0
     while t > 1e-15 * T:
         n_rem = int(np.ceil(t / delta - 1e-9))
-        AT = generator_T(pat)
-        Qp = _powers(game, pat, delta, n_steps)[:n_rem - 1]
-        # the last point (t = 0) from the last full step by the exact series of the remainder
-        L_full = Qp @ lam if n_rem > 1 else np.empty((0, lam.size))
-        base = L_full[-1] if n_rem > 1 else lam
-        lam_end = _series(AT, base)(t - (n_rem - 1) * delta)
-        L = np.concatenate([L_full, lam_end[None]])
+        _, P, terms = _pattern_data(game, pat, delta, n_steps)
+        # full steps first (cached flows); the last, partial step only if nothing switched
+        L = P[:n_rem - 1] @ lam if n_rem > 1 else np.empty((0, lam.size))
         dl = L @ D
-        band = np.abs(dl) <= tie
-        newpat = np.where(band, pat[None, :], dl > tie) & active
+        newpat = np.where(np.abs(dl) <= tie, pat[None, :], dl > tie) & active
         changed = np.flatnonzero(np.any(newpat != pat[None, :], axis=1))
-        if n_sw >= max_switches or changed.size == 0:
-            lam, t = lam_end, 0.0
-            break
+        if changed.size == 0 or n_sw >= max_switches:
+            base = L[-1] if n_rem > 1 else lam
+            lam_end = _series(terms, base)(t - (n_rem - 1) * delta)
+            L = np.concatenate([L, lam_end[None]])
+            dl_end = lam_end @ D
+            np_end = np.where(np.abs(dl_end) <= tie, pat, dl_end > tie) & active
+            newpat = np.concatenate([newpat, np_end[None]])
+            if n_sw >= max_switches or np.array_equal(np_end, pat):
+                lam, t = lam_end, 0.0
+                break
+            changed = np.array([n_rem - 1])
         j = int(changed[0])
         lam_a = lam if j == 0 else L[j - 1]
         t_a = t - j * delta
@@ -263,7 +301,7 @@ def extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
         dl_a = lam_a @ D
         # Within one step lam(s) = sum_k s^k AT^k lam_a / k! (s |AT| <= 1/4: the series to
         # order 12 is exact to rounding), so the differences are polynomials in s.
-        ser = _series(AT, lam_a)
+        ser = _series(terms, lam_a)
         Pd = ser.V @ D  # (order+1, E)
         best = step
         for e in flipped:
