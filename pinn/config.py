@@ -52,6 +52,9 @@ class PINNConfig:
         Fresh collocation points per step.
     terminal_fraction : float
         Share of each batch placed at ``tau = 0``.
+    boundary_fraction, boundary_sharpness : float
+        Share of each batch drawn towards the simplex faces and vertices, and
+        how strongly (:func:`pinn.train.sample_points`; sharpness 1 = uniform).
     lr, lr_final : float
         Adam step size, decaying exponentially from ``lr`` to ``lr_final``.
     residual_weight, terminal_weight : float
@@ -66,6 +69,13 @@ class PINNConfig:
         Candidates scored by ``|residual|`` and the hardest kept.
     resample_fraction : float
         Share of each batch drawn from the kept hard points.
+    rollout_every : int
+        On-policy sampling period in steps (0 = off): the current policy is
+        played from ``rollout_states`` fresh states over ``rollout_steps`` Euler
+        steps and the visited points form a pool.
+    rollout_states, rollout_steps : int
+    rollout_fraction : float
+        Share of each batch drawn from that pool.
     lbfgs_steps, lbfgs_batch : int
         Optional L-BFGS polish after Adam (0 = off) on a fixed batch.
     seed : int
@@ -80,11 +90,13 @@ class PINNConfig:
     depth: int = 3
     terminal: str = "exact"
     share_players: bool = True
-    steps: int = 4000
+    steps: int = 10000
     pretrain_steps: int = 0
     curriculum_steps: int = 0
     batch_size: int = 256
     terminal_fraction: float = 0.0
+    boundary_fraction: float = 0.0
+    boundary_sharpness: float = 3.0
     lr: float = 3e-3
     lr_final: float = 1e-4
     residual_weight: float = 1.0
@@ -96,6 +108,10 @@ class PINNConfig:
     resample_pool: int = 8192
     resample_keep: int = 1024
     resample_fraction: float = 0.25
+    rollout_every: int = 0
+    rollout_states: int = 256
+    rollout_steps: int = 50
+    rollout_fraction: float = 0.25
     lbfgs_steps: int = 0
     lbfgs_batch: int = 4096
     seed: int = 0
@@ -106,8 +122,10 @@ class PINNConfig:
 
     def __post_init__(self) -> None:
         ints_pos = ("width", "depth", "batch_size", "data_batch", "resample_pool",
-                    "resample_keep", "lbfgs_batch", "log_every", "checkpoint_every")
+                    "resample_keep", "lbfgs_batch", "rollout_states", "rollout_steps",
+                    "log_every", "checkpoint_every")
         ints_nonneg = ("steps", "pretrain_steps", "curriculum_steps", "resample_every",
+                       "rollout_every",
                        "lbfgs_steps", "seed")
         for key in ints_pos + ints_nonneg:
             v = getattr(self, key)
@@ -125,7 +143,12 @@ class PINNConfig:
             if isinstance(v, bool) or not isinstance(v, int | float) or not (
                     math.isfinite(v) and v >= 0):
                 raise ValueError(f"`{key}` must be a number >= 0; got {v!r}")
-        for key in ("terminal_fraction", "resample_fraction"):
+        v = self.boundary_sharpness
+        if isinstance(v, bool) or not isinstance(v, int | float) or not (
+                math.isfinite(v) and v >= 1):
+            raise ValueError(f"`boundary_sharpness` must be a number >= 1; got {v!r}")
+        for key in ("terminal_fraction", "resample_fraction", "boundary_fraction",
+                    "rollout_fraction"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v < 1:
                 raise ValueError(f"`{key}` must be in [0, 1); got {v!r}")
@@ -138,6 +161,9 @@ class PINNConfig:
         if not isinstance(self.device, str) or not self.device:
             raise ValueError(f"`device` must be 'auto', 'cpu', 'cuda' or 'cuda:N'; got "
                              f"{self.device!r}")
+        if self.resample_fraction + self.rollout_fraction >= 1:
+            raise ValueError(f"`resample_fraction` + `rollout_fraction` must be < 1; got "
+                             f"{self.resample_fraction} + {self.rollout_fraction}")
         if self.resample_keep > self.resample_pool:
             raise ValueError(f"`resample_keep` ({self.resample_keep}) must not exceed "
                              f"`resample_pool` ({self.resample_pool})")
@@ -186,7 +212,7 @@ def preset(name: str, game: Any = None) -> PINNConfig:
             batch_size=65_000 if m <= 2 else 30_000, terminal_fraction=0.15, lr=2e-5,
             lr_final=1e-6, terminal_weight=1.0, checkpoint_every=5000, log_every=500)
     if m <= 2:
-        return PINNConfig()
+        return PINNConfig(steps=30_000)
     if m <= 4:
         return PINNConfig(width=64, depth=3, steps=8000, batch_size=512)
     return PINNConfig(width=128, depth=5, steps=8000, batch_size=512)

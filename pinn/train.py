@@ -33,7 +33,7 @@ from .coords import reduce_gradient
 from .data import Supervision
 from .network import ValueNetwork
 from .ops import torch_algebra
-from .residual import hji_residual
+from .residual import hji_residual, nash_controls
 
 __all__ = ["TrainResult", "horizon_schedule", "lr_schedule", "resolve_device",
            "sample_points", "train"]
@@ -72,18 +72,27 @@ def lr_schedule(step: int, config: PINNConfig) -> float:
 
 
 def sample_points(game: Any, n: int, tau_max: float, generator: torch.Generator, *,
-                  terminal_fraction: float = 0.0, device: torch.device | str = "cpu",
+                  terminal_fraction: float = 0.0, boundary_fraction: float = 0.0,
+                  boundary_sharpness: float = 3.0, device: torch.device | str = "cpu",
                   dtype: torch.dtype = torch.float32
                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``n`` joint states uniform on the simplices and time-to-go uniform on ``[0, tau_max]``.
+    """``n`` joint states on the simplices and time-to-go uniform on ``[0, tau_max]``.
 
-    Returns ``x1, x2`` ``(n, M)`` and ``tau`` ``(n, 1)``; the first
+    States are uniform on each simplex (Dirichlet(1): normalized exponentials
+    ``E_j``), except a share ``boundary_fraction`` drawn from normalized
+    ``E_j ** boundary_sharpness``, which crowds points towards the faces and
+    vertices. Equilibrium play drives the swarms there (mass gathers in few
+    regions), and in more than two regions uniform samples leave those corners
+    nearly empty. Returns ``x1, x2`` ``(n, M)`` and ``tau`` ``(n, 1)``; the first
     ``round(terminal_fraction n)`` points have ``tau = 0``.
     """
     m = game.n_vertices
     e = -torch.log(torch.rand((2, n, m), generator=generator, device=device,
                               dtype=dtype).clamp_min(1e-12))
-    x = e / e.sum(-1, keepdim=True)  # Dirichlet(1): normalized exponentials
+    nb = round(boundary_fraction * n)
+    if nb:
+        e[:, n - nb:] = e[:, n - nb:] ** boundary_sharpness
+    x = e / e.sum(-1, keepdim=True)
     tau = torch.rand((n, 1), generator=generator, device=device, dtype=dtype) * tau_max
     n0 = round(terminal_fraction * n)
     if n0:
@@ -156,11 +165,41 @@ def _hard_points(net: ValueNetwork, game: Any, cfg: PINNConfig, tau_max: float,
                  gen: torch.Generator, device: torch.device, dtype: torch.dtype
                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The ``resample_keep`` points of a fresh pool with the largest ``|residual|``."""
-    x1, x2, tau = sample_points(game, cfg.resample_pool, tau_max, gen, device=device, dtype=dtype)
+    x1, x2, tau = sample_points(game, cfg.resample_pool, tau_max, gen,
+                                boundary_fraction=cfg.boundary_fraction,
+                                boundary_sharpness=cfg.boundary_sharpness, device=device,
+                                dtype=dtype)
     with torch.no_grad():  # input gradients are explicit, no autograd needed
         r = hji_residual(net, game, x1, x2, tau).residual.abs().sum(-1)
     idx = torch.topk(r, cfg.resample_keep).indices
     return x1[idx], x2[idx], tau[idx]
+
+
+def _rollout_points(net: ValueNetwork, game: Any, cfg: PINNConfig, tau_max: float,
+                    gen: torch.Generator, device: torch.device, dtype: torch.dtype
+                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Points visited when the current policy plays from fresh states at ``tau = tau_max``.
+
+    Forward Euler (``h = tau_max / rollout_steps``) is enough here: the points
+    only say where equilibrium play goes; they are not a payoff estimate.
+    """
+    alg = torch_algebra(game, device, dtype)
+    x1, x2, _ = sample_points(game, cfg.rollout_states, 0.0, gen,
+                              boundary_fraction=cfg.boundary_fraction,
+                              boundary_sharpness=cfg.boundary_sharpness, device=device,
+                              dtype=dtype)
+    h = tau_max / cfg.rollout_steps
+    pts: list[tuple[torch.Tensor, ...]] = []
+    with torch.no_grad():
+        for k in range(cfg.rollout_steps):
+            tau = torch.full_like(x1[:, :1], tau_max - k * h)
+            pts.append((x1, x2, tau))
+            u1, u2 = nash_controls(game, net.evaluate(x1, x2, tau), x1, x2)
+            x1 = (x1 + h * alg.dynamics(x1, u1)).clamp_min(0.0)
+            x2 = (x2 + h * alg.dynamics(x2, u2)).clamp_min(0.0)
+            x1 = x1 / x1.sum(-1, keepdim=True)
+            x2 = x2 / x2.sum(-1, keepdim=True)
+    return tuple(torch.cat(c) for c in zip(*pts, strict=True))
 
 
 def _save_checkpoint(path: Path, state: dict[str, Any]) -> None:
@@ -211,6 +250,7 @@ def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
             data = None
     start, elapsed, history = 0, 0.0, []
     hard: tuple[torch.Tensor, ...] | None = None
+    pool: tuple[torch.Tensor, ...] | None = None
     ckpt = Path(checkpoint) if checkpoint is not None else None
     if resume:
         if ckpt is None or not ckpt.exists():
@@ -224,11 +264,14 @@ def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
         start, elapsed = int(state["step"]), float(state["elapsed_s"])
         if state.get("hard") is not None:
             hard = tuple(state["hard"])
+        if state.get("pool") is not None:
+            pool = tuple(state["pool"])
 
     def snapshot(step: int, wall: float) -> dict[str, Any]:
         return {"model": net.state_dict(), "optimizer": opt.state_dict(), "step": step,
                 "rng": gen.get_state(), "elapsed_s": wall, "config_json": cfg.to_json(),
-                "game_toml": game.to_toml(), "hard": list(hard) if hard is not None else None}
+                "game_toml": game.to_toml(), "hard": list(hard) if hard is not None else None,
+                "pool": list(pool) if pool is not None else None}
 
     log_f = None
     writer = None
@@ -257,16 +300,24 @@ def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
             if (cfg.resample_every and not pre and tau_max > 0
                     and (step - cfg.pretrain_steps) % cfg.resample_every == 0):
                 hard = _hard_points(net, game, cfg, tau_max, gen, dev, dtype)
-            n_hard = round(cfg.resample_fraction * cfg.batch_size) if (
-                hard is not None and not pre and cfg.resample_every) else 0
-            x1, x2, tau = sample_points(game, cfg.batch_size - n_hard, tau_max, gen,
-                                        terminal_fraction=cfg.terminal_fraction,
+            if (cfg.rollout_every and not pre and tau_max > 0
+                    and (step - cfg.pretrain_steps) % cfg.rollout_every == 0):
+                pool = _rollout_points(net, game, cfg, tau_max, gen, dev, dtype)
+            extra = []
+            if hard is not None and not pre and cfg.resample_every:
+                extra.append((hard, round(cfg.resample_fraction * cfg.batch_size)))
+            if pool is not None and not pre and cfg.rollout_every:
+                extra.append((pool, round(cfg.rollout_fraction * cfg.batch_size)))
+            x1, x2, tau = sample_points(game, cfg.batch_size - sum(k for _, k in extra), tau_max,
+                                        gen, terminal_fraction=cfg.terminal_fraction,
+                                        boundary_fraction=cfg.boundary_fraction,
+                                        boundary_sharpness=cfg.boundary_sharpness,
                                         device=dev, dtype=dtype)
-            if n_hard:
-                pick = torch.randint(0, hard[0].shape[0], (n_hard,), generator=gen, device=dev)
-                x1 = torch.cat([x1, hard[0][pick]])
-                x2 = torch.cat([x2, hard[1][pick]])
-                tau = torch.cat([tau, hard[2][pick]])
+            for src, k in extra:
+                pick = torch.randint(0, src[0].shape[0], (k,), generator=gen, device=dev)
+                x1 = torch.cat([x1, src[0][pick]])
+                x2 = torch.cat([x2, src[1][pick]])
+                tau = torch.cat([tau, src[2][pick]])
             idx = None
             if data is not None:
                 idx = torch.randint(0, len(data), (min(cfg.data_batch, len(data)),),
@@ -325,7 +376,10 @@ def _lbfgs_polish(net: ValueNetwork, game: Any, cfg: PINNConfig, gen: torch.Gene
                   dev: torch.device, dtype: torch.dtype, data: Supervision | None) -> float:
     """L-BFGS with strong-Wolfe line search on one fixed full-horizon batch."""
     x1, x2, tau = sample_points(game, cfg.lbfgs_batch, game.horizon, gen,
-                                terminal_fraction=cfg.terminal_fraction, device=dev, dtype=dtype)
+                                terminal_fraction=cfg.terminal_fraction,
+                                boundary_fraction=cfg.boundary_fraction,
+                                boundary_sharpness=cfg.boundary_sharpness, device=dev,
+                                dtype=dtype)
     idx = None
     if data is not None:
         idx = torch.randint(0, len(data), (min(cfg.lbfgs_batch, len(data)),), generator=gen,

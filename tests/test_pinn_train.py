@@ -12,6 +12,7 @@ torch = pytest.importorskip("torch")
 import swarmocp as so  # noqa: E402
 from pinn import (  # noqa: E402
     PINNConfig,
+    ValueNetwork,
     horizon_schedule,
     load_config,
     lr_schedule,
@@ -45,6 +46,25 @@ def test_sample_points_lie_on_the_simplex(four_region: so.SwarmGame) -> None:
         assert torch.all(x >= 0)
         np.testing.assert_allclose(x.sum(-1).numpy(), 1.0, atol=1e-12)
     assert torch.all(tau[:100] == 0) and tau.max() <= 1.5 and tau[100:].min() > 0
+    y1, _, _ = sample_points(four_region, 4000, 1.0, g, boundary_fraction=0.5,
+                             boundary_sharpness=4.0, dtype=torch.float64)
+    np.testing.assert_allclose(y1.sum(-1).numpy(), 1.0, atol=1e-12)
+    # the boundary half crowds the vertices: a larger largest share than uniform samples
+    assert y1[2000:].max(-1).values.mean() > y1[:2000].max(-1).values.mean() + 0.1
+
+
+def test_rollout_pool_follows_the_policy(two_region: so.SwarmGame) -> None:
+    from pinn.train import _rollout_points
+
+    cfg = PINNConfig(rollout_states=8, rollout_steps=10, **TINY)
+    net = ValueNetwork(two_region, width=8, depth=1).double()
+    x1, x2, tau = _rollout_points(net, two_region, cfg, 2.0, torch.Generator().manual_seed(0),
+                                  torch.device("cpu"), torch.float64)
+    assert x1.shape == (80, 2) and tau.shape == (80, 1)
+    np.testing.assert_allclose(tau[:8].numpy(), 2.0)
+    np.testing.assert_allclose(tau[-8:].numpy(), 0.2, atol=1e-12)
+    np.testing.assert_allclose(x1.sum(-1).numpy(), 1.0, atol=1e-12)
+    assert torch.all(x1 >= 0) and torch.all(x2 >= 0)
 
 
 def test_short_training_lowers_the_loss(two_region: so.SwarmGame, tmp_path) -> None:
@@ -70,7 +90,8 @@ def test_soft_terminal_pretraining_fits_the_boundary(two_region: so.SwarmGame) -
 
 def test_resume_continues_exactly(two_region: so.SwarmGame, tmp_path) -> None:
     cfg = PINNConfig(steps=60, checkpoint_every=30, resample_every=20, resample_pool=256,
-                     resample_keep=32, **TINY)
+                     resample_keep=32, rollout_every=25, rollout_states=16, rollout_steps=5,
+                     boundary_fraction=0.5, **TINY)
     full = train(two_region, cfg, progress=False)
     ckpt = tmp_path / "run.ckpt"
     train(two_region, cfg, checkpoint=ckpt, progress=False, stop_at_step=30)
@@ -149,3 +170,16 @@ def test_device_resolution() -> None:
             resolve_device("cuda")
     with pytest.raises(ValueError, match="device"):
         resolve_device("tpu:9")
+
+
+@pytest.mark.slow
+def test_quick_preset_reaches_the_two_region_target(two_region: so.SwarmGame) -> None:
+    """The acceptance target on 300 states: |mean(V̂_i - V_i)| <= 0.005 (paper: 0.011)."""
+    from conftest import two_region_value
+
+    res = train(two_region, preset("quick", two_region).replace(device="cpu"), progress=False)
+    x1, x2 = so.sample_states(2, 300, seed=11)
+    traj = so.simulate(two_region, res.model(), x1, x2, dt=0.01)
+    gap = traj.payoffs - two_region_value(x1[:, 0], x2[:, 0])[:, None]
+    assert np.all(np.abs(gap.mean(0)) <= 0.005)
+    assert np.all(gap <= 1e-9)  # the team optimum cannot be beaten
