@@ -31,8 +31,8 @@ STATUS_MESSAGES: dict[Status, str] = {
     "Nash gap of the mixture below tolerance)",
     Status.PMP_NOT_CONVERGED: "the PMP boundary-value problem did not converge from any guess",
     Status.ITERATION_LIMIT: "iteration limit reached before the Nash gap fell below tolerance",
-    Status.BEST_RESPONSE_CYCLE: "best responses cycle: no pure equilibrium found, and the mixed "
-    "(double-oracle) certification did not succeed",
+    Status.BEST_RESPONSE_CYCLE: "best responses cycle: no pure equilibrium found, and no mixed "
+    "one certified (double oracle)",
     Status.NOT_CERTIFIED: "a candidate was found but its Nash gap is above tolerance",
     Status.NUMERICAL_ERROR: "a numerical error occurred (NaN/inf or a solver exception)",
 }

@@ -366,6 +366,9 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[s
                                   "detail": f"{it.message}; then {do.message}"})
                 continue
             fail["message"] = f"{it.message}; {do.message}"
+        elif it.status in ("cycle", "limit"):
+            why = "disabled" if not opts["double_oracle"] else "not run (already certified)"
+            fail["message"] = f"{it.message}; double oracle {why}"
         failures.append(fail)
     diagnostics["best_response_iteration"] = rounds
     diagnostics["time_total_s"] = time.perf_counter() - t0

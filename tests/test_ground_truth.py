@@ -136,6 +136,16 @@ def test_best_response_cycle_ends_in_a_certified_mixed_equilibrium():
     assert br2.payoff - r.payoffs[1] <= 1e-5
 
 
+def test_best_response_cycle_without_double_oracle_is_a_failure():
+    """Dirichlet state 36 of the benchmark (four-region, seed 0) has a period-2 cycle."""
+    game = get_case("four-region")
+    x1, x2 = sample_states(4, 150, seed=0)
+    r = solve_open_loop(game, x1[36], x2[36], double_oracle=False)
+    assert not r.success and r.status == Status.BEST_RESPONSE_CYCLE
+    assert "cycle of period 2" in r.message and "double oracle disabled" in r.message
+    assert r.nash_gap > 1e-5  # the returned (last) pair is exploitable, and says so
+
+
 def test_forced_failure_is_reported_as_failure():
     game = get_case("four-region")
     x1, x2 = sample_states(4, 1, seed=2)
