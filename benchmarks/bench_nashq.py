@@ -16,7 +16,7 @@ Parts (``--parts``, comma-separated; default all):
 
     python benchmarks/bench_nashq.py --json --out /tmp/bench_nashq
     python benchmarks/bench_nashq.py --parts stage
-    python benchmarks/bench_nashq.py --parts four-region --alpha4 0.5 --config quick
+    python benchmarks/bench_nashq.py --parts four-region --config quick --episodes4 600
 """
 
 from __future__ import annotations
@@ -135,13 +135,16 @@ def random_policy(game: so.SwarmGame, seed: int) -> so.FeedbackPolicy:
     return so.FeedbackPolicy(fn, name="uniform-random")
 
 
-def bench_case(case: str, alpha: float, config: str, n: int, gap_states: int, seed: int,
-               truth: str | None, out: Path | None, progress: bool) -> dict[str, Any]:
+def bench_case(case: str, alpha: float, config: str, episodes: int | None, n: int,
+               gap_states: int, seed: int, truth: str | None, out: Path | None,
+               progress: bool) -> dict[str, Any]:
     from nashq import load_config, train
     from swarmocp.evaluate import evaluate_policy
 
     game = so.get_case(case, alpha=alpha)
     cfg = load_config(config)
+    if episodes is not None:
+        cfg = cfg.replace(episodes=episodes)
     outdir = out / f"{case}-a{alpha:g}" if out is not None else None
     result = train(game, cfg, out=outdir, progress=progress)
     policy = result.policy()
@@ -179,6 +182,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--parts", default="stage,two-region,four-region")
     p.add_argument("--config", default="paper", help="nashq preset or TOML (default: paper)")
     p.add_argument("--config4", help="config for four-region (default: --config)")
+    p.add_argument("--episodes2", type=int, help="override the two-region config's episodes")
+    p.add_argument("--episodes4", type=int, help="override the four-region config's episodes")
     p.add_argument("--n2", type=int, default=1000)
     p.add_argument("--n4", type=int, default=150)
     p.add_argument("--alpha2", type=float, default=1.0)
@@ -203,13 +208,15 @@ def main(argv: list[str] | None = None) -> int:
         if not args.json:
             print(json.dumps(report["stage"], indent=2), flush=True)
     if "two-region" in parts:
-        report["two-region"] = bench_case("two-region", args.alpha2, args.config, args.n2,
-                                          args.gap_states, args.seed, None, args.out, progress)
+        report["two-region"] = bench_case("two-region", args.alpha2, args.config, args.episodes2,
+                                          args.n2, args.gap_states, args.seed, None, args.out,
+                                          progress)
         if not args.json:
             print(json.dumps(report["two-region"], indent=2), flush=True)
     if "four-region" in parts:
         report["four-region"] = bench_case("four-region", args.alpha4,
-                                           args.config4 or args.config, args.n4,
+                                           args.config4 or args.config, args.episodes4,
+                                           args.n4,
                                            args.gap_states, args.seed, args.truth4, args.out,
                                            progress)
         if not args.json:

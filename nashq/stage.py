@@ -273,11 +273,24 @@ def _support_batch(A: np.ndarray, B: np.ndarray
     ok = ok1 & ok2 & np.all(s1 >= 0, axis=-1) & np.all(s2 >= 0, axis=-1)
     ok &= np.all(np.where(on1, s1 > SUPPORT_TOL, s1 <= SUPPORT_TOL), axis=-1)
     ok &= np.all(np.where(on2, s2 > SUPPORT_TOL, s2 <= SUPPORT_TOL), axis=-1)
-    # nashpy's exact best-response test: the best pure payoff is attained on the support.
+    # nashpy's best-response test: the best pure payoff is attained on the support, compared
+    # exactly. Clear margins decide here; near-ties (degenerate games, where the last bit of
+    # the payoffs decides) are handed to nashpy's own test so the outcome is nashpy's.
     rp = np.matmul(s2, np.swapaxes(A, 1, 2))  # (N, K, n): payoff of each row
     cp = np.matmul(s1, B)  # (N, K, m)
-    ok &= rp.max(-1) == np.where(on1, rp, -np.inf).max(-1)
-    ok &= cp.max(-1) == np.where(on2, cp, -np.inf).max(-1)
+    margin = BR_TOL * _scale(A, B)[:, None]
+    gaps = []
+    for pay, on in ((rp, on1), (cp, on2)):
+        gaps.append(np.where(on, -np.inf, pay).max(-1) - np.where(on, pay, -np.inf).max(-1))
+    clear = (gaps[0] < -margin) & (gaps[1] < -margin)
+    near = ok & ~clear & (gaps[0] <= margin) & (gaps[1] <= margin)
+    ok &= clear
+    if near.any():
+        from nashpy.algorithms.support_enumeration import is_ne
+
+        for b, k in zip(*np.nonzero(near), strict=True):
+            sup = (tuple(np.flatnonzero(on1[k])), tuple(np.flatnonzero(on2[k])))
+            ok[b, k] = is_ne((s1[b, k], s2[b, k]), sup, (A[b], B[b]))
     S1, S2, found = np.swapaxes(s1, 0, 1), np.swapaxes(s2, 0, 1), ok.T
     values, _ = _regret(A[None], B[None], S1, S2)
     return S1, S2, found, values

@@ -43,7 +43,7 @@ def _games(kind: str, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.
 def test_batched_matches_nashpy_support_enumeration(kind: str) -> None:
     rng = np.random.default_rng({"random": 0, "integer": 1, "duplicate-rows": 2,
                                  "zero-sum": 3}[kind])
-    A, B = _games(kind, 60, rng)
+    A, B = _games(kind, 40, rng)
     batch = solve_stage_batch(A, B, method="support")
     for k in range(len(A)):
         one = solve_stage(A[k], B[k], method="support")

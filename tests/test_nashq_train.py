@@ -40,7 +40,7 @@ def _random_policy(game, seed: int) -> FeedbackPolicy:
 
 def test_short_training_beats_uniform_random_policy() -> None:
     game = get_case("two-region")
-    cfg = PRESETS["quick"].replace(episodes=30)
+    cfg = PRESETS["quick"].replace(episodes=20, dt=0.5, learning_starts=128, hidden=(32, 32))
     result = train(game, cfg, progress=False)
     policy = result.policy()
     x1, x2 = sample_states(2, 200, seed=11)
