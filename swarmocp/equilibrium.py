@@ -206,13 +206,82 @@ def _is_equilibrium(A: np.ndarray, B: np.ndarray, p: np.ndarray, q: np.ndarray,
     return bool(np.max(A @ q) <= v1 + atol and np.max(p @ B) <= v2 + atol)
 
 
+def _pivot(T: np.ndarray, basis: list[int], entering: int) -> int | None:
+    """One complementary pivot: ``entering`` joins the basis; returns the leaving label."""
+    col = T[:, entering]
+    pos = col > 1e-13
+    if not np.any(pos):
+        return None
+    ratios = np.full(col.shape, np.inf)
+    ratios[pos] = T[pos, -1] / col[pos]
+    row = int(np.argmin(ratios))
+    T[row] /= T[row, entering]
+    for r in range(T.shape[0]):
+        if r != row and T[r, entering] != 0.0:
+            T[r] -= T[r, entering] * T[row]
+    leaving = basis[row]
+    basis[row] = entering
+    return leaving
+
+
+def lemke_howson(A: np.ndarray, B: np.ndarray, label: int, *, max_pivots: int = 2000,
+                 seed: int = 0) -> tuple[np.ndarray, np.ndarray] | None:
+    """Lemke-Howson from ``label`` with a pivot limit (nashpy's may cycle on degenerate games).
+
+    The payoffs are shifted positive and perturbed by ~1e-11 of their range
+    (seeded) to break the ties that make degenerate games cycle; the result
+    must be re-checked on the original game (:func:`solve_bimatrix` does).
+    Returns ``None`` after ``max_pivots`` pivots or a failed ratio test.
+    """
+    m, n = A.shape
+    rng = np.random.default_rng(seed)
+    scale = max(float(np.ptp(A)), float(np.ptp(B)), 1e-12)
+    Ap = (A - A.min()) / scale + 1.0 + 1e-11 * rng.random(A.shape)
+    Bp = (B - B.min()) / scale + 1.0 + 1e-11 * rng.random(B.shape)
+    # P = {x : B^T x <= 1}: variables x_i (label i), slacks s_j (label m + j)
+    TP = np.zeros((n, m + n + 1))
+    TP[:, :m] = Bp.T
+    TP[:, m:m + n] = np.eye(n)
+    TP[:, -1] = 1.0
+    basis_p = [m + j for j in range(n)]
+    # Q = {y : A y <= 1}: slacks r_i (label i), variables y_j (label m + j)
+    TQ = np.zeros((m, m + n + 1))
+    TQ[:, :m] = np.eye(m)
+    TQ[:, m:m + n] = Ap
+    TQ[:, -1] = 1.0
+    basis_q = list(range(m))
+    entering = label
+    in_p = label < m
+    for _ in range(max_pivots):
+        leaving = _pivot(TP, basis_p, entering) if in_p else _pivot(TQ, basis_q, entering)
+        if leaving is None:
+            return None
+        if leaving == label:
+            x = np.zeros(m)
+            y = np.zeros(n)
+            for r, v in enumerate(basis_p):
+                if v < m:
+                    x[v] = TP[r, -1]
+            for r, v in enumerate(basis_q):
+                if v >= m:
+                    y[v - m] = TQ[r, -1]
+            if x.sum() <= 0 or y.sum() <= 0:
+                return None
+            return x / x.sum(), y / y.sum()
+        entering = leaving
+        in_p = not in_p
+    return None
+
+
 def solve_bimatrix(A: np.ndarray, B: np.ndarray) -> BimatrixSolution:
     """A Nash equilibrium of the bimatrix game ``(A, B)`` (row player maximizes ``A``).
 
     Selection rule: among the equilibria found, the one with the largest sum of
     expected payoffs (ties: the first found). nashpy's support enumeration is
     used for pools up to 5x5 (it is exponential in the pool size), otherwise
-    Lemke-Howson from every initial label.
+    Lemke-Howson from every initial label (:func:`lemke_howson`, with a pivot
+    limit and a tie-breaking perturbation: nashpy's own Lemke-Howson can cycle
+    forever on the degenerate restricted games met here).
     Degenerate games make nashpy warn and may hide equilibria; every candidate
     is therefore re-checked (no profitable pure deviation, to 1e-10) and
     warnings are silenced. A pure equilibrium is always looked for first by
@@ -243,11 +312,9 @@ def solve_bimatrix(A: np.ndarray, B: np.ndarray) -> BimatrixSolution:
                     method = "support enumeration"
                 if not cands:
                     for label in range(m + n):
-                        try:
-                            p, q = game.lemke_howson(initial_dropped_label=label)
-                        except Exception:  # nashpy raises on degenerate pivots
-                            continue
-                        cands.append((np.asarray(p, float), np.asarray(q, float)))
+                        pq = lemke_howson(A, B, label)
+                        if pq is not None:
+                            cands.append(pq)
                     method = "lemke-howson"
             except Exception:  # pragma: no cover - defensive
                 cands = []
@@ -258,7 +325,8 @@ def solve_bimatrix(A: np.ndarray, B: np.ndarray) -> BimatrixSolution:
                 q = np.clip(q, 0, None)
                 if p.sum() > 0 and q.sum() > 0:
                     p, q = p / p.sum(), q / q.sum()
-                    if _is_equilibrium(A, B, p, q, 1e-9):
+                    if _is_equilibrium(A, B, p, q, 1e-9 * max(1.0, float(np.ptp(A)),
+                                                              float(np.ptp(B)))):
                         found.append((p, q))
     if not found:
         if not cands:

@@ -223,6 +223,18 @@ def test_bimatrix_adapter_matching_pennies_and_selection():
     assert sol.n_found == 2
 
 
+def test_lemke_howson_terminates_on_degenerate_games_and_is_verified():
+    """Rock-paper-scissors with duplicated strategies: degenerate, no pure equilibrium, 6x6
+    (beyond support enumeration); nashpy's Lemke-Howson can cycle on such games."""
+    R = np.array([[0.0, -1.0, 1.0], [1.0, 0.0, -1.0], [-1.0, 1.0, 0.0]])
+    A = np.kron(R, np.ones((2, 2)))
+    sol = solve_bimatrix(A, -A)
+    assert sol.method == "lemke-howson"
+    np.testing.assert_allclose(sol.values, 0.0, atol=1e-9)
+    assert np.max(A @ sol.q) <= sol.values[0] + 1e-9
+    assert np.max(sol.p @ -A) <= sol.values[1] + 1e-9
+
+
 def test_malformed_input_raises():
     game = get_case("four-region")
     x = np.full(4, 0.25)
