@@ -291,9 +291,8 @@ def _support_batch(A: np.ndarray, B: np.ndarray
         for b, k in zip(*np.nonzero(near), strict=True):
             sup = (tuple(np.flatnonzero(on1[k])), tuple(np.flatnonzero(on2[k])))
             ok[b, k] = is_ne((s1[b, k], s2[b, k]), sup, (A[b], B[b]))
-    S1, S2, found = np.swapaxes(s1, 0, 1), np.swapaxes(s2, 0, 1), ok.T
-    values, _ = _regret(A[None], B[None], S1, S2)
-    return S1, S2, found, values
+    values = np.stack([np.sum(s1 * rp, axis=-1), np.sum(s2 * cp, axis=-1)], axis=-1)
+    return np.swapaxes(s1, 0, 1), np.swapaxes(s2, 0, 1), ok.T, np.swapaxes(values, 0, 1)
 
 
 def _pure_batch(A: np.ndarray, B: np.ndarray

@@ -20,7 +20,7 @@ from nashq import (  # noqa: E402
     load_policy,
     train,
 )
-from swarmocp import FeedbackPolicy, get_case, sample_states, simulate  # noqa: E402
+from swarmocp import FeedbackPolicy, Policy, get_case, sample_states, simulate  # noqa: E402
 from swarmocp.cli import main  # noqa: E402
 
 TINY = NashQConfig(dt=0.5, episodes=4, n_envs=4, batch_size=16, learning_starts=16,
@@ -69,6 +69,7 @@ def test_saved_model_loads_as_batch_aware_policy(tmp_path: Path) -> None:
     game = get_case("four-region")
     result = train(game, TINY, out=tmp_path / "m", progress=False)
     policy = load_policy(tmp_path / "m")
+    assert isinstance(policy, Policy)
     x1, x2 = sample_states(4, 7, seed=2)
     u1, u2 = policy.control(0.3, x1, x2)
     assert u1.shape == (7, 4) and u2.shape == (7, 4)
