@@ -48,6 +48,7 @@ class CaseBudget:
     n_gap: int | None = None
     n_guided: int = 10
     temperature_from: str | None = None  # key of a hot variant whose PINN joins Fig. 7
+    temperature_alpha: float | None = 20.0  # hot open-loop solves in Fig. 7 (None: skip)
     report: bool = True
 
     def describe(self) -> dict[str, Any]:
@@ -65,7 +66,7 @@ def _quick() -> list[CaseBudget]:
                    temperature_from="four-region-alpha20"),
         CaseBudget(key="four-region-alpha0.5", case="four-region", alpha=0.5, n_states=100,
                    pinn_overrides={"steps": 1500}, n_gap=10, n_guided=0),
-        CaseBudget(key="ten-region", case="ten-region", n_states=40,
+        CaseBudget(key="ten-region", case="ten-region", n_states=40, temperature_alpha=None,
                    pinn_overrides={"steps": 1500}, n_gap=8, n_guided=4),
     ]
 
@@ -82,11 +83,31 @@ def _paper() -> list[CaseBudget]:
         CaseBudget(key="four-region-alpha0.5", case="four-region", alpha=0.5, n_states=150,
                    pinn_preset="paper", n_guided=20),
         CaseBudget(key="ten-region", case="ten-region", n_states=150, pinn_preset="paper",
+                   temperature_alpha=None,
                    n_guided=20),
     ]
 
 
-BUDGETS = {"quick": _quick, "paper": _paper}
+def _smoke() -> list[CaseBudget]:
+    """Tiny budgets for the test suite: exercises every step; the numbers mean nothing."""
+    tiny = {"steps": 30, "lbfgs_steps": 0}
+    q = {"episodes": 2}
+    return [
+        CaseBudget(key="two-region", case="two-region", n_states=4, pinn_overrides=tiny,
+                   nashq=True, nashq_overrides=q, n_gap=2, n_guided=1),
+        CaseBudget(key="four-region-alpha20", case="four-region", alpha=20.0, n_states=2,
+                   pinn_overrides=tiny, report=False),
+        CaseBudget(key="four-region", case="four-region", n_states=3, pinn_overrides=tiny,
+                   nashq=True, nashq_overrides=q, n_gap=1, n_guided=1,
+                   temperature_from="four-region-alpha20"),
+        CaseBudget(key="four-region-alpha0.5", case="four-region", alpha=0.5, n_states=2,
+                   pinn_overrides=tiny, n_gap=1, n_guided=0),
+        CaseBudget(key="ten-region", case="ten-region", n_states=2, temperature_alpha=None,
+                   pinn_overrides={"steps": 10, "lbfgs_steps": 0}, n_gap=1, n_guided=0),
+    ]
+
+
+BUDGETS = {"quick": _quick, "paper": _paper, "smoke": _smoke}
 
 
 def _log(msg: str) -> None:
@@ -107,6 +128,22 @@ def _write_inputs(path: Path, inputs: dict[str, Any]) -> None:
         json.dumps(inputs, indent=2, default=str) + "\n")
 
 
+def _fresh_checkpoint(ckpt: Path, inputs: dict[str, Any]) -> bool:
+    """Whether ``ckpt`` may be resumed: it was started with the same inputs (else removed)."""
+    pending = ckpt.with_name(ckpt.name + ".pending.json")
+    same = pending.exists() and json.loads(pending.read_text()) == json.loads(
+        json.dumps(inputs, default=str))
+    if not same:
+        if ckpt.is_dir():
+            import shutil
+
+            shutil.rmtree(ckpt)
+        elif ckpt.exists():
+            ckpt.unlink()
+        pending.write_text(json.dumps(inputs, indent=2, default=str) + "\n")
+    return same and ckpt.exists()
+
+
 def _pinn(game: SwarmGame, b: CaseBudget, d: Path, data: Path | None, progress: bool) -> Any:
     from pinn import load_model, preset, supervision_from_dataset, train
 
@@ -119,7 +156,7 @@ def _pinn(game: SwarmGame, b: CaseBudget, d: Path, data: Path | None, progress: 
     _log(f"{b.key}: training the PINN ({b.pinn_preset} preset, {cfg.total_steps} steps)")
     sup = supervision_from_dataset(data, game) if (b.pinn_supervised and data) else None
     ckpt = d / "pinn.ckpt"
-    res = train(game, cfg, data=sup, checkpoint=ckpt, resume=ckpt.exists(),
+    res = train(game, cfg, data=sup, checkpoint=ckpt, resume=_fresh_checkpoint(ckpt, inputs),
                 log_csv=d / "pinn_log.csv", progress=progress)
     model = res.model()
     model.save(path)
@@ -130,20 +167,18 @@ def _pinn(game: SwarmGame, b: CaseBudget, d: Path, data: Path | None, progress: 
 def _nashq(game: SwarmGame, b: CaseBudget, d: Path, progress: bool) -> Any:
     import nashq
 
-    cfg = nashq.preset(b.nashq_preset, game).replace(**b.nashq_overrides)
-    path = d / "nashq.pt"
+    cfg = nashq.load_config(b.nashq_preset).replace(**b.nashq_overrides)
+    path = d / "nashq"
     inputs = {"game": game.to_toml(), "config": cfg.to_dict()}
     if _inputs_match(path, inputs):
         _log(f"{b.key}: reusing {path}")
-        return nashq.load_model(path), {"reused": True}
-    _log(f"{b.key}: training the Nash-DQN ({b.nashq_preset} preset)")
-    ckpt = d / "nashq.ckpt"
-    res = nashq.train(game, cfg, checkpoint=ckpt, resume=ckpt.exists(),
-                      log_csv=d / "nashq_log.csv", progress=progress)
-    model = res.model()
-    model.save(path)
+        return nashq.load_policy(path), {"reused": True}
+    _log(f"{b.key}: training the Nash-DQN ({b.nashq_preset} preset, {cfg.episodes} episodes)")
+    res = nashq.train(game, cfg, out=path, resume=_fresh_checkpoint(path, inputs),
+                      progress=progress)
     _write_inputs(path, inputs)
-    return model, {"reused": False, "wall_s": res.wall_time_s}
+    return nashq.load_policy(path), {"reused": False, "episodes": res.episodes,
+                                     "wall_s": res.wall_time}
 
 
 def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None = None,
@@ -152,7 +187,8 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
 
     Parameters
     ----------
-    mode : {"quick", "paper"}
+    mode : {"quick", "paper", "smoke"}
+        ``smoke``: tiny budgets that exercise every step (for tests).
     workers : int, optional
         Dataset worker processes (default: all cores).
     only : list of str, optional
@@ -201,7 +237,7 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
             inputs = {"dataset": load_dataset(data).meta.get("game_toml"),
                       "n": b.n_states, "budget": b.describe(),
                       "models": {k: str((d / f).stat().st_mtime_ns) for k, f in
-                                 (("PINN", "pinn.pt"), ("Nash-DQN", "nashq.pt"))
+                                 (("PINN", "pinn.pt"), ("Nash-DQN", "nashq/weights.pt"))
                                  if (d / f).exists()}}
             metrics_path = report_dir / "metrics.json"
             if _inputs_match(metrics_path, inputs):
@@ -213,6 +249,7 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
                 _log(f"{b.key}: validation report")
                 metrics = validate(data, methods, report_dir, n_gap=b.n_gap,
                                    n_guided=b.n_guided, temperature_methods=temp,
+                                   temperature_alpha=b.temperature_alpha,
                                    budgets={"mode": mode, **{k: v for k, v in b.describe()
                                                            .items() if k != "key"}},
                                    progress=prog)

@@ -16,7 +16,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "DIR/report.html, report.md, metrics.json, per_state.csv and PNG figures.")
     p.add_argument("--data", required=True, metavar="DATASET", help="ground-truth dataset (HDF5)")
     p.add_argument("--pinn", metavar="MODEL", help="a trained PINN model file")
-    p.add_argument("--nashq", metavar="MODEL", help="a trained Nash-DQN model file")
+    p.add_argument("--nashq", metavar="MODEL", help="a trained Nash-DQN model directory")
     p.add_argument("--open-loop", action="store_true",
                    help="also replay the certified open-loop equilibria through the simulator")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
@@ -37,9 +37,9 @@ def load_methods(pinn: str | None, nashq: str | None) -> dict:
 
         methods["PINN"] = load_model(pinn)
     if nashq:
-        from nashq import load_model as load_nashq
+        from nashq import load_policy
 
-        methods["Nash-DQN"] = load_nashq(nashq)
+        methods["Nash-DQN"] = load_policy(nashq)
     return methods
 
 

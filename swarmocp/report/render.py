@@ -103,9 +103,14 @@ def _blocks(m: dict[str, Any]) -> list[tuple[str, Any]]:
                           f"final states within L1 {gb['tolerance']['final_state_l1']}."))
     tp = m.get("temperature", {})
     B.append(("h2", "Temperature study (Fig. 7)"))
-    B.append(("text", f"Final distributions of the same initial states at alpha = "
-                      f"{_fmt(tp.get('alphas'), 3)}; the hot open-loop solves were certified: "
-                      f"{tp.get('open_loop_certified_hot')}."))
+    if len(tp.get("alphas", [])) > 1:
+        B.append(("text", f"Final distributions of the same initial states at alpha = "
+                          f"{_fmt(tp.get('alphas'), 3)}; the open-loop solves at the second "
+                          f"temperature were certified: {tp.get('open_loop_certified_hot')}."))
+    else:
+        B.append(("text", "Only this game's temperature was run for this case (the temperature "
+                          "study of the paper is on four-region); the figure shows the final "
+                          "distributions of the ground truth and the methods."))
     if "fig7" in figs:
         B.append(("image", (figs["fig7"], f"{case}: final distributions by temperature")))
     B.append(("h2", "Open-loop vs feedback"))

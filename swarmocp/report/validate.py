@@ -84,7 +84,7 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
              n_gap: int | None = None, n_figure_states: int = 4, n_guided: int = 20,
              guided_method: str | None = None,
              temperature_methods: dict[str, tuple[SwarmGame, Policy]] | None = None,
-             temperature_alpha: float = 20.0, open_loop_replay: bool = False,
+             temperature_alpha: float | None = 20.0, open_loop_replay: bool = False,
              budgets: dict[str, Any] | None = None,
              progress: bool | None = None) -> dict[str, Any]:
     """Compare ``methods`` with the dataset's certified ground truth and write the report.
@@ -112,7 +112,8 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
     temperature_methods : dict, optional
         Label -> (game at another temperature, policy) for the temperature study
         (e.g. a PINN trained at alpha = 20); the certified open-loop equilibria at
-        ``alpha`` = the dataset's and ``temperature_alpha`` are always shown.
+        ``alpha`` = the dataset's and ``temperature_alpha`` are shown (``None``: only
+        the dataset's temperature and the given methods).
     open_loop_replay : bool
         Add the method "open-loop replay": the certified schedules played through the
         same feedback simulator (shows the simulator's discretization error).
@@ -284,9 +285,9 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
     # Temperature study (Fig. 7): the same initial states at two temperatures.
     finals: dict[str, tuple[np.ndarray, np.ndarray]] = {
         f"open-loop Nash, alpha={game.alpha:g}": (ds.x1[fig_idx, -1], ds.x2[fig_idx, -1])}
-    hot = game.replace(alpha=temperature_alpha)
     a_list, b_list, ok = [], [], []
-    for i in fig_idx:
+    for i in fig_idx if temperature_alpha is not None else []:
+        hot = game.replace(alpha=temperature_alpha)
         r = solve_open_loop(hot, ds.x1_0[i], ds.x2_0[i])
         ok.append(bool(r.success))
         if r.x1 is not None:
@@ -295,8 +296,11 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
         else:
             a_list.append(np.full(M, np.nan))
             b_list.append(np.full(M, np.nan))
-    finals[f"open-loop Nash, alpha={temperature_alpha:g}"] = (np.array(a_list), np.array(b_list))
-    temp: dict[str, Any] = {"alphas": [game.alpha, temperature_alpha],
+    if temperature_alpha is not None:
+        finals[f"open-loop Nash, alpha={temperature_alpha:g}"] = (np.array(a_list),
+                                                                 np.array(b_list))
+    temp: dict[str, Any] = {"alphas": [game.alpha] + ([temperature_alpha] if temperature_alpha
+                                                      is not None else []),
                             "states": fig_idx.tolist(), "open_loop_certified_hot": ok}
     for label, (g2, pol) in (temperature_methods or {}).items():
         tr = simulate(g2, pol, ds.x1_0[fig_idx], ds.x2_0[fig_idx], dt=dt)
