@@ -10,7 +10,8 @@ For each preset and temperature, ``--n`` Dirichlet(1) initial states (seed 0,
 
 Per row: PMP convergence rate, certified rate (Nash gap <= tol), pure and
 mixed rates, failure statuses, mean payoffs over certified states, median and
-max wall time per solve, and the median-time ratio to ``solve_bvp``. Every
+max wall time per solve (and median CPU time, robust to other jobs on the
+machine), and the median-time ratio to ``solve_bvp``. Every
 per-state record is appended to a JSONL journal, so an interrupted run resumes
 where it stopped (``--journal``); the summary goes to ``--out`` (JSON) and a
 table to stdout.
@@ -48,16 +49,17 @@ def _record(case: str, alpha: float, i: int, variant: str, x1: np.ndarray, x2: n
     kw = dict(VARIANTS[variant])
     if kw["method"] == "solve_bvp":
         kw["bvp_options"] = bvp_options
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     r = solve_open_loop(game, x1, x2, **kw)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     resim = float("nan")
     if r.success and r.equilibrium == "pure":
         resim = float(np.max(np.abs(simulate(game, r.schedule, x1, x2).payoffs - r.payoffs)))
     return {"case": case, "alpha": alpha, "index": i, "variant": variant,
             "status": r.status.name, "success": bool(r.success), "equilibrium": r.equilibrium,
             "payoffs": [float(v) for v in r.payoffs], "nash_gap": float(r.nash_gap),
-            "wall_time": wall, "pmp_converged": bool(r.diagnostics.get("pmp_converged", False)),
+            "wall_time": wall, "cpu_time": cpu,
+            "pmp_converged": bool(r.diagnostics.get("pmp_converged", False)),
             "n_equilibria": int(r.diagnostics.get("n_equilibria", int(r.success))),
             "resimulation_error": resim, "message": r.message}
 
@@ -82,6 +84,8 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "median_time": float(np.median(times)),
         "max_time": float(np.max(times)),
         "median_time_certified": float(np.median(ctimes)),
+        # CPU seconds of this process: robust to other jobs sharing the machine
+        "median_cpu_time": float(np.nanmedian([r.get("cpu_time", np.nan) for r in rows])),
         "max_resimulation_error": max(resim) if resim else float("nan"),
     }
 
@@ -144,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     summary: dict[str, Any] = {"n": args.n, "bvp_n": args.bvp_n, "rows": []}
     header = (f"{'case':<12} {'alpha':>5} {'method':<15} {'n':>4} {'PMP':>6} {'cert':>6} "
               f"{'pure':>6} {'mixed':>6} {'J1':>8} {'J2':>8} {'med s':>7} {'max s':>7} "
-              f"{'ratio':>6}  failures")
+              f"{'ratio':>6} {'cpu s':>6}  failures")
     print(header)
     print("-" * len(header))
     for case in cases:
@@ -166,7 +170,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{case:<12} {alpha:>5g} {v:<15} {s['n']:>4} {s['pmp_converged']:>6.1%} "
                       f"{s['certified']:>6.1%} {s['pure']:>6.1%} {s['mixed']:>6.1%} "
                       f"{J[0]:>8.4f} {J[1]:>8.4f} {s['median_time']:>7.3f} "
-                      f"{s['max_time']:>7.2f} {ratio:>6.2f}  {fails or ''}")
+                      f"{s['max_time']:>7.2f} {ratio:>6.2f} {s['median_cpu_time']:>6.3f}  "
+                      f"{fails or ''}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(summary, indent=1, default=float))
