@@ -213,9 +213,13 @@ def preset(name: str, game: Any = None) -> PINNConfig:
             lr_final=1e-6, terminal_weight=1.0, checkpoint_every=5000, log_every=500)
     if m <= 2:
         return PINNConfig(steps=30_000)
+    # Beyond two regions equilibrium play gathers the swarms in a few regions, which
+    # uniform samples barely cover: add boundary-biased and on-policy points.
+    spread = dict(steps=8000, batch_size=512, boundary_fraction=0.3, rollout_every=100,
+                  rollout_fraction=0.4)
     if m <= 4:
-        return PINNConfig(width=64, depth=3, steps=8000, batch_size=512)
-    return PINNConfig(width=128, depth=5, steps=8000, batch_size=512)
+        return PINNConfig(width=64, depth=3, **spread)
+    return PINNConfig(width=128, depth=5, **spread)
 
 
 def load_config(spec: str | Path | None, game: Any = None) -> PINNConfig:
