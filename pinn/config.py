@@ -215,11 +215,11 @@ def preset(name: str, game: Any = None) -> PINNConfig:
         return PINNConfig(steps=30_000)
     # Beyond two regions equilibrium play gathers the swarms in a few regions, which
     # uniform samples barely cover: add boundary-biased and on-policy points.
-    spread = dict(steps=8000, batch_size=512, boundary_fraction=0.3, rollout_every=100,
-                  rollout_fraction=0.4)
+    # Step counts are the measured runs of docs/pinn.md (neither meets the 0.005 target yet).
+    spread = dict(batch_size=512, boundary_fraction=0.3, rollout_every=100, rollout_fraction=0.4)
     if m <= 4:
-        return PINNConfig(width=64, depth=3, **spread)
-    return PINNConfig(width=128, depth=5, **spread)
+        return PINNConfig(width=64, depth=3, steps=60_000, **spread)
+    return PINNConfig(width=128, depth=5, steps=3000, **spread)
 
 
 def load_config(spec: str | Path | None, game: Any = None) -> PINNConfig:
