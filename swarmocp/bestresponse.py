@@ -230,7 +230,24 @@ class _GridProblem:
 def _value(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, times: np.ndarray,
            u: np.ndarray) -> tuple[float, np.ndarray]:
     xT = final_state(game, times, u, x0)
-    return response_objective(game, xT, Y, w)[0], xT
+    return _objective(game, xT, Y, w)[0], xT
+
+
+def _objective(game: SwarmGame, x: np.ndarray, Y: np.ndarray, w: np.ndarray
+               ) -> tuple[float, np.ndarray]:
+    """:func:`response_objective`, memoized on the bytes of its inputs (exact reuse)."""
+    key = (game, x.tobytes(), Y.tobytes(), w.tobytes())
+    hit = _OBJ_MEMO.get(key)
+    if hit is None:
+        if len(_OBJ_MEMO) >= 20000:
+            _OBJ_MEMO.clear()
+        hit = response_objective(game, x, Y, w)
+        hit[1].setflags(write=False)
+        _OBJ_MEMO[key] = hit
+    return hit
+
+
+_OBJ_MEMO: dict[tuple, tuple[float, np.ndarray]] = {}
 
 
 def _polish(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, times: np.ndarray,
@@ -238,7 +255,7 @@ def _polish(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, times
             ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """Replace ``u`` by the exact bang-bang extremal of its own payoff gradient if better."""
     for _ in range(n_polish):
-        c = response_objective(game, xT, Y, w)[1]
+        c = _objective(game, xT, Y, w)[1]
         t2, u2 = extremal_control(game, c)
         v2, x2 = _value(game, x0, Y, w, t2, u2)
         if v2 > val + 1e-15:
@@ -313,8 +330,8 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
     n_given = len(cands)
     grads = []
     for t_s, u_s in cands:
-        grads.append(response_objective(game, _value(game, x0, Y, w, t_s, u_s)[1], Y, w)[1])
-    grads.append(response_objective(game, x0, Y, w)[1])
+        grads.append(_objective(game, _value(game, x0, Y, w, t_s, u_s)[1], Y, w)[1])
+    grads.append(_objective(game, x0, Y, w)[1])
     for c in grads:
         cands.append(extremal_control(game, c))
     cands.extend(_vertex_extremals(game))

@@ -20,6 +20,8 @@ reachable set.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .game import SwarmGame
@@ -111,6 +113,8 @@ def switching_times(times: np.ndarray, u: np.ndarray, tol: float = 1e-12) -> lis
 
 def compress(times: np.ndarray, u: np.ndarray, tol: float = 1e-14) -> tuple[np.ndarray, np.ndarray]:
     """Merge neighbouring intervals with equal controls."""
+    if u.shape[0] < 2 or bool(np.all(np.abs(np.diff(u, axis=0)).max(axis=1) > tol)):
+        return np.array(times, dtype=float), np.array(u, dtype=float)  # nothing to merge
     keep = [0]
     for k in range(1, u.shape[0]):
         if np.max(np.abs(u[k] - u[keep[-1]])) > tol:
@@ -119,17 +123,24 @@ def compress(times: np.ndarray, u: np.ndarray, tol: float = 1e-14) -> tuple[np.n
     return new_t, u[keep]
 
 
-_PATTERNS: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_PATTERNS: dict[SwarmGame, dict[tuple, tuple[np.ndarray, ...]]] = {}
 _PATTERNS_MAX = 4096
 _ORDERS = np.arange(12 + 1)
 
 
 def _pattern_data(game: SwarmGame, pat: np.ndarray, delta: float, n: int
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  ) -> tuple[np.ndarray, ...]:
     """For one bang-bang pattern (cached per game): ``A(u)^T``, the step flows
-    ``expm(j delta A^T)`` for ``j = 1..n`` and the Taylor terms ``(A^T)^k / k!``."""
-    key = (game, pat.tobytes(), delta, n)
-    out = _PATTERNS.get(key)
+    ``P_j = expm((j+1) delta A^T)`` for ``j = 0..n-1``, the Taylor terms ``(A^T)^k / k!``,
+    and the stacked products ``D^T P_j`` (shape ``(n E, M)``, the switching-function
+    differences ``lam_t - lam_s`` after ``j+1`` steps in one matrix-vector product)."""
+    per_game = _PATTERNS.get(game)
+    if per_game is None:
+        if len(_PATTERNS) >= 64:
+            _PATTERNS.clear()
+        per_game = _PATTERNS[game] = {}
+    key = (pat.tobytes(), delta, n)
+    out = per_game.get(key)
     if out is None:
         g = game.graph
         AT = g.generator(np.where(pat, g.u_max_array, g.u_min_array)).T
@@ -142,10 +153,27 @@ def _pattern_data(game: SwarmGame, pat: np.ndarray, delta: float, n: int
         terms[0] = np.eye(AT.shape[0])
         for k in range(1, _ROOT_ORDER + 1):
             terms[k] = terms[k - 1] @ AT / k
-        if len(_PATTERNS) >= _PATTERNS_MAX:
-            _PATTERNS.clear()
-        out = (AT, P, terms)
-        _PATTERNS[key] = out
+        PD = np.ascontiguousarray(np.einsum("me,jmn->jen", g.incidence, P)
+                                  ).reshape(n * g.n_edges, -1)
+        if len(per_game) >= _PATTERNS_MAX:
+            per_game.clear()
+        out = (AT, P, terms, PD)
+        per_game[key] = out
+    return out
+
+
+_STEPS: dict[tuple, int] = {}
+
+
+def _n_steps(game: SwarmGame, n_steps: int) -> int:
+    """Steps short enough for the root polynomials: ``delta |A(u)|_1 <= 1/4`` (cached)."""
+    key = (game, n_steps)
+    out = _STEPS.get(key)
+    if out is None:
+        g = game.graph
+        rate = float(np.max(np.abs(g.generator(g.u_max_array)).sum(axis=0)))
+        out = max(n_steps, int(np.ceil(game.horizon * rate / 0.25)))
+        _STEPS[key] = out
     return out
 
 
@@ -153,18 +181,47 @@ class _series:
     """``s -> expm(s A) v`` by its Taylor series (exact to rounding for ``s |A| <= 1/4``)."""
 
     def __init__(self, terms: np.ndarray, v: np.ndarray):
-        self.V = terms @ v  # (order + 1, M)
+        # one 2-D matrix-vector product (faster than numpy's stacked matmul)
+        self.V = (terms.reshape(-1, terms.shape[-1]) @ v).reshape(terms.shape[:2])
 
     def __call__(self, s: float) -> np.ndarray:
         return (s ** _ORDERS) @ self.V
 
 
+#: Memo of exact results (:func:`final_state`, :func:`extremal_control`) keyed by the
+#: game and the bytes of the inputs. Both functions are deterministic, so a hit returns
+#: exactly what a recomputation would (results do not depend on the cache's state).
+_MEMO: dict[tuple, tuple[np.ndarray, ...]] = {}
+_MEMO_MAX = 20000
+
+
+def _memo_put(key: tuple, value: tuple[np.ndarray, ...]) -> None:
+    if len(_MEMO) >= _MEMO_MAX:
+        _MEMO.clear()
+    for v in value:
+        v.setflags(write=False)
+    _MEMO[key] = value
+
+
 def final_state(game: SwarmGame, times: np.ndarray, u: np.ndarray, x0: np.ndarray) -> np.ndarray:
-    """``x(T)`` under a piecewise-constant control, exactly.
+    """``x(T)`` under a piecewise-constant control, exactly (a fresh array; memoized).
 
     Bang-bang arcs (every rate at a bound) reuse the cached step flows of their
     pattern plus the series for the remainder; other arcs use :func:`flows`.
     """
+    times = np.ascontiguousarray(times, dtype=float)
+    u = np.ascontiguousarray(u, dtype=float)
+    x0 = np.ascontiguousarray(x0, dtype=float)
+    key = ("final", game, u.shape, times.tobytes(), u.tobytes(), x0.tobytes())
+    hit = _MEMO.get(key)
+    if hit is None:
+        hit = (np.asarray(_final_state(game, times, u, x0), dtype=float),)
+        _memo_put(key, hit)
+    return hit[0].copy()
+
+
+def _final_state(game: SwarmGame, times: np.ndarray, u: np.ndarray, x0: np.ndarray
+                 ) -> np.ndarray:
     g = game.graph
     lo, hi = g.u_min_array, g.u_max_array
     u = np.asarray(u, dtype=float)
@@ -172,13 +229,12 @@ def final_state(game: SwarmGame, times: np.ndarray, u: np.ndarray, x0: np.ndarra
     if not np.all(at_hi | (u == lo)):
         return forward(flows(game, times, u), x0)[-1]
     T = game.horizon
-    rate = float(np.max(np.abs(g.generator(hi)).sum(axis=0)))
-    n_steps = max(128, int(np.ceil(T * rate / 0.25)))
+    n_steps = _n_steps(game, 128)
     delta = T / n_steps
     x = np.asarray(x0, dtype=float)
     active = hi > lo
     for k, h in enumerate(np.diff(np.asarray(times, dtype=float))):
-        _, P, terms = _pattern_data(game, at_hi[k] & active, delta, n_steps)
+        _, P, terms, _ = _pattern_data(game, at_hi[k] & active, delta, n_steps)
         j = min(int(h / delta), n_steps)
         if j > 0:
             x = x @ P[j - 1]  # expm(j delta A) x = (expm(j delta A^T))^T x
@@ -223,6 +279,21 @@ def _bracketed_root(coef: list[float], a: float, b: float, fa: float, fb: float,
 
 def extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
                      max_switches: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The bang-bang control maximizing ``c . x(T)`` (memoized; see :func:`_extremal_control`).
+
+    Returns fresh arrays ``(times (K+1,), u (K, E))``.
+    """
+    c = np.ascontiguousarray(c, dtype=float)
+    key = ("extremal", game, c.tobytes(), n_steps, max_switches)
+    hit = _MEMO.get(key)
+    if hit is None:
+        hit = _extremal_control(game, c, n_steps=n_steps, max_switches=max_switches)
+        _memo_put(key, hit)
+    return hit[0].copy(), hit[1].copy()
+
+
+def _extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
+                      max_switches: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The bang-bang control maximizing ``c . x(T)``, with exact switching times.
 
     Integrates ``dlam/dt = -A(u(lam))^T lam``, ``lam(T) = c``, backward with
@@ -255,10 +326,9 @@ def extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
     lam = np.asarray(c, dtype=float).copy()
     scale = max(float(np.max(np.abs(lam @ D))), 1e-300)
     tie = 1e-13 * scale
-    # steps short enough for the root polynomials: delta |A(u)|_1 <= 1/4
-    rate = float(np.max(np.abs(g.generator(hi)).sum(axis=0)))
-    n_steps = max(n_steps, int(np.ceil(T * rate / 0.25)))
+    n_steps = _n_steps(game, n_steps)
     delta = T / n_steps
+    E = D.shape[1]
     max_switches = 20 * g.n_edges + 50 if max_switches is None else max_switches
 
     def generator_T(pat: np.ndarray) -> np.ndarray:
@@ -274,30 +344,36 @@ def extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
     arcs_u: list[np.ndarray] = []
     n_sw = 0
     while t > 1e-15 * T:
-        n_rem = int(np.ceil(t / delta - 1e-9))
-        _, P, terms = _pattern_data(game, pat, delta, n_steps)
+        n_rem = math.ceil(t / delta - 1e-9)
+        _, P, terms, PD = _pattern_data(game, pat, delta, n_steps)
+        m = n_rem - 1
+        j = -1
         # full steps first (cached flows); the last, partial step only if nothing switched
-        L = P[:n_rem - 1] @ lam if n_rem > 1 else np.empty((0, lam.size))
-        dl = L @ D
-        newpat = np.where(np.abs(dl) <= tie, pat[None, :], dl > tie) & active
-        changed = np.flatnonzero(np.any(newpat != pat[None, :], axis=1))
-        if changed.size == 0 or n_sw >= max_switches:
-            base = L[-1] if n_rem > 1 else lam
-            lam_end = _series(terms, base)(t - (n_rem - 1) * delta)
-            L = np.concatenate([L, lam_end[None]])
-            dl_end = lam_end @ D
-            np_end = np.where(np.abs(dl_end) <= tie, pat, dl_end > tie) & active
-            newpat = np.concatenate([newpat, np_end[None]])
-            if n_sw >= max_switches or np.array_equal(np_end, pat):
+        if m > 0 and n_sw < max_switches:
+            dl = (PD[:m * E] @ lam).reshape(m, E)
+            newpat = np.where(np.abs(dl) <= tie, pat, dl > tie) & active
+            changed = np.flatnonzero((newpat != pat).any(axis=1))
+            if changed.size:
+                j = int(changed[0])
+                newpat_j = newpat[j]
+                lam_a = lam if j == 0 else P[j - 1] @ lam
+                lam_b = P[j] @ lam
+        if j < 0:
+            base = P[m - 1] @ lam if m > 0 else lam
+            lam_end = _series(terms, base)(t - m * delta)
+            if n_sw >= max_switches:
                 lam, t = lam_end, 0.0
                 break
-            changed = np.array([n_rem - 1])
-        j = int(changed[0])
-        lam_a = lam if j == 0 else L[j - 1]
+            dl_end = lam_end @ D
+            newpat_j = np.where(np.abs(dl_end) <= tie, pat, dl_end > tie) & active
+            if np.array_equal(newpat_j, pat):
+                lam, t = lam_end, 0.0
+                break
+            j = m
+            lam_a, lam_b = base, lam_end
         t_a = t - j * delta
         step = min(delta, t_a)
-        lam_b = L[j]
-        flipped = np.flatnonzero(newpat[j] != pat)
+        flipped = np.flatnonzero(newpat_j != pat)
         dl_a = lam_a @ D
         # Within one step lam(s) = sum_k s^k AT^k lam_a / k! (s |AT| <= 1/4: the series to
         # order 12 is exact to rounding), so the differences are polynomials in s.
@@ -323,7 +399,7 @@ def extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
         for e in flipped:
             # the edges whose difference crossed (or sits on) zero at the switch flip
             if abs(dl[e]) <= max(tie, 1e-12 * scale) or np.sign(dl[e]) != np.sign(dl_a[e]):
-                pat[e] = newpat[j][e]
+                pat[e] = newpat_j[e]
         n_sw += 1
     arcs_u.append(np.where(pat, hi, lo))
     arcs_t.append(0.0)
