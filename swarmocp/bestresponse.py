@@ -203,9 +203,8 @@ class _GridProblem:
         K, E = self.K, self.E
         u = uflat.reshape(K, E)
         A = self.game.graph.generator(u) * self.h[:, None, None]  # (K, M, M)
-        fr = np.concatenate([_GL_NODES, [0.5]])
-        Ex = expm_batch(fr[:, None, None, None] * A[None])  # (4, K, M, M); [1] and [3] = half
-        half = Ex[3]
+        Ex = expm_batch(_GL_NODES[:, None, None, None] * A[None])  # (3, K, M, M)
+        half = Ex[1]  # the middle Gauss node is 1/2
         P = half @ half
         xs = forward(P, self.x0)
         val, lam_T = response_objective(self.game, xs[-1], self.Y, self.w)

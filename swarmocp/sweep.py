@@ -128,17 +128,25 @@ _PATTERNS_MAX = 4096
 _ORDERS = np.arange(12 + 1)
 
 
-def _pattern_data(game: SwarmGame, pat: np.ndarray, delta: float, n: int
-                  ) -> tuple[np.ndarray, ...]:
-    """For one bang-bang pattern (cached per game): ``A(u)^T``, the step flows
-    ``P_j = expm((j+1) delta A^T)`` for ``j = 0..n-1``, the Taylor terms ``(A^T)^k / k!``,
-    and the stacked products ``D^T P_j`` (shape ``(n E, M)``, the switching-function
-    differences ``lam_t - lam_s`` after ``j+1`` steps in one matrix-vector product)."""
+def _pattern_table(game: SwarmGame) -> dict[tuple, tuple[np.ndarray, ...]]:
+    """The per-game cache of :func:`_pattern_data` (look it up once per sweep)."""
     per_game = _PATTERNS.get(game)
     if per_game is None:
         if len(_PATTERNS) >= 64:
             _PATTERNS.clear()
         per_game = _PATTERNS[game] = {}
+    return per_game
+
+
+def _pattern_data(game: SwarmGame, pat: np.ndarray, delta: float, n: int,
+                  per_game: dict[tuple, tuple[np.ndarray, ...]] | None = None
+                  ) -> tuple[np.ndarray, ...]:
+    """For one bang-bang pattern (cached per game): ``A(u)^T``, the step flows
+    ``P_j = expm((j+1) delta A^T)`` for ``j = 0..n-1``, the Taylor terms ``(A^T)^k / k!``,
+    and the stacked products ``D^T P_j`` (shape ``(n E, M)``, the switching-function
+    differences ``lam_t - lam_s`` after ``j+1`` steps in one matrix-vector product)."""
+    if per_game is None:
+        per_game = _pattern_table(game)
     key = (pat.tobytes(), delta, n)
     out = per_game.get(key)
     if out is None:
@@ -233,8 +241,9 @@ def _final_state(game: SwarmGame, times: np.ndarray, u: np.ndarray, x0: np.ndarr
     delta = T / n_steps
     x = np.asarray(x0, dtype=float)
     active = hi > lo
+    table = _pattern_table(game)
     for k, h in enumerate(np.diff(np.asarray(times, dtype=float))):
-        _, P, terms, _ = _pattern_data(game, at_hi[k] & active, delta, n_steps)
+        _, P, terms, _ = _pattern_data(game, at_hi[k] & active, delta, n_steps, table)
         j = min(int(h / delta), n_steps)
         if j > 0:
             x = x @ P[j - 1]  # expm(j delta A) x = (expm(j delta A^T))^T x
@@ -334,6 +343,7 @@ def _extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
     def generator_T(pat: np.ndarray) -> np.ndarray:
         return g.generator(np.where(pat, hi, lo)).T
 
+    table = _pattern_table(game)
     dl0 = lam @ D
     pat = (dl0 > tie) & active
     if np.any((np.abs(dl0) <= tie) & active):  # ties at T: the backward derivative decides
@@ -345,7 +355,7 @@ def _extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
     n_sw = 0
     while t > 1e-15 * T:
         n_rem = math.ceil(t / delta - 1e-9)
-        _, P, terms, PD = _pattern_data(game, pat, delta, n_steps)
+        _, P, terms, PD = _pattern_data(game, pat, delta, n_steps, table)
         m = n_rem - 1
         j = -1
         # full steps first (cached flows); the last, partial step only if nothing switched
