@@ -14,7 +14,9 @@ the hard bang-bang law the costate equation does not involve the state (see
 
 The residual map is piecewise smooth (it jumps where the switching structure
 changes), so it is solved by a Gauss-Seidel fixed-point iteration (player 2
-uses player 1's updated final state), with damping after a stall. At a zero
+uses player 1's updated final state) with Anderson acceleration (the plain
+iteration converges only linearly, ~0.5 per step on ten-region), falling back
+to the plain, damped iteration after a stall. At a zero
 residual the pair satisfies every PMP condition with the hard law, and
 re-simulating its piecewise-constant controls reproduces it exactly.
 
@@ -94,25 +96,34 @@ def initial_guess(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
 
 
 def shoot(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy, s2: Strategy, *,
-          max_iter: int = 40, atol: float = 1e-12) -> ShootingOutcome:
+          max_iter: int = 40, atol: float = 1e-12, anderson: int = 4) -> ShootingOutcome:
     """Solve the PMP residual ``x_i(T) - y_i = 0`` from the pair ``(s1, s2)``.
+
+    The Gauss-Seidel map ``G(y) = (x_1(T), x_2(T))`` (player 2 answers player
+    1's new final state) is iterated with Anderson acceleration of depth
+    ``anderson`` (0: plain iteration); after a stall the acceleration is
+    switched off and the plain iteration is damped. Only the *targets* ``y``
+    are extrapolated: every iterate's strategies are exact bang-bang extremals.
 
     Returns the last iterate (bang-bang strategies with exact switching
     times) and whether the residual fell below ``atol``.
     """
     y1, y2 = s1.final.copy(), s2.final.copy()
+    M = y1.size
     best = np.inf
     stall = 0
     beta = 1.0
     res = np.inf
+    accelerate = anderson > 0
+    hist_y: list[np.ndarray] = []
+    hist_g: list[np.ndarray] = []
     for it in range(1, max_iter + 1):
         c1, _ = _grads(game, y1, y2)
         n1 = Strategy.of(game, x1_0, *extremal_control(game, c1), "pmp")
-        y1_new = y1 + beta * (n1.final - y1)
+        y1_new = n1.final if accelerate else y1 + beta * (n1.final - y1)
         _, c2 = _grads(game, y1_new, y2)
         n2 = Strategy.of(game, x2_0, *extremal_control(game, c2), "pmp")
         res = float(max(np.max(np.abs(n1.final - y1)), np.max(np.abs(n2.final - y2))))
-        y1, y2 = y1_new, y2 + beta * (n2.final - y2)
         s1, s2 = n1, n2
         if res <= atol:
             return ShootingOutcome(True, s1, s2, it, res,
@@ -121,8 +132,26 @@ def shoot(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy, s2:
             best, stall = res, 0
         else:
             stall += 1
-            if stall >= 3:  # oscillating: damp the terminal-state update
-                beta, stall, best = max(beta * 0.5, 0.05), 0, res
+            if stall >= 3:  # oscillating: plain iteration, damp the terminal-state update
+                if accelerate:
+                    accelerate, hist_y, hist_g = False, [], []
+                else:
+                    beta = max(beta * 0.5, 0.05)
+                stall, best = 0, res
+        if accelerate:
+            hist_y.append(np.concatenate([y1, y2]))
+            hist_g.append(np.concatenate([n1.final, n2.final]))
+            del hist_y[:-(anderson + 1)], hist_g[:-(anderson + 1)]
+            g = hist_g[-1]
+            if len(hist_y) >= 2:
+                F = np.array(hist_g) - np.array(hist_y)
+                dF = np.diff(F, axis=0)
+                dG = np.diff(np.array(hist_g), axis=0)
+                gamma = np.linalg.lstsq(dF.T, F[-1], rcond=None)[0]
+                g = g - dG.T @ gamma
+            y1, y2 = g[:M].copy(), g[M:].copy()
+        else:
+            y1, y2 = y1_new, y2 + beta * (n2.final - y2)
     # the last LMO pair is admissible; its residual is the distance to its own targets
     return ShootingOutcome(False, s1, s2, max_iter, res,
                            f"PMP residual {res:.1e} after {max_iter} iterations")
