@@ -58,25 +58,25 @@ def _figure_states(ds: GroundTruthDataset, idx: np.ndarray, k: int) -> np.ndarra
 
 
 def _feedback_gap_lower_bound(game: SwarmGame, policy: Policy, x1: np.ndarray, x2: np.ndarray,
-                              payoffs: np.ndarray, candidates: list[tuple[OpenLoopSchedule, ...]],
+                              payoffs: np.ndarray,
+                              candidates: list[list[OpenLoopSchedule | None]],
                               dt: float) -> np.ndarray:
     """Each player's best gain found by deviating (open loop) against the feedback opponent.
 
     ``candidates[s]`` lists schedules whose player-``i`` slot is a deviation for
-    state ``s``; the opponent keeps reacting with ``policy``. Returns ``(S, 2)``
+    state ``s``; the opponent keeps reacting with ``policy``. All states are rolled
+    out together, one batch per candidate slot and player. Returns ``(S, 2)``
     gains, a lower bound on the feedback Nash gap (only these deviations are tried).
     """
-    S = x1.shape[0]
-    gains = np.zeros((S, 2))
-    for s in range(S):
+    best = np.array(payoffs, dtype=float, copy=True)
+    for j in range(max((len(c) for c in candidates), default=0)):
+        bank = ScheduleBank([c[j] if j < len(c) else None for c in candidates],
+                            game.graph.u_min_array)
         for i in (0, 1):
-            best = payoffs[s, i]
-            for sched in candidates[s]:
-                pol = (CombinedPolicy(sched, policy) if i == 0 else CombinedPolicy(policy, sched))
-                v = simulate(game, pol, x1[s], x2[s], dt=dt).payoffs[i]
-                best = max(best, float(v))
-            gains[s, i] = best - payoffs[s, i]
-    return gains
+            pol = CombinedPolicy(bank, policy) if i == 0 else CombinedPolicy(policy, bank)
+            v = simulate(game, pol, x1, x2, dt=dt).payoffs[:, i]
+            best[:, i] = np.maximum(best[:, i], v)
+    return best - payoffs
 
 
 def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy],
