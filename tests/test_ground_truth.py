@@ -21,6 +21,7 @@ from swarmocp import (
 )
 from swarmocp.cli import main
 from swarmocp.equilibrium import solve_bimatrix
+from swarmocp.sweep import extremal_control
 
 
 def closed_form(game: SwarmGame, a: float, b: float) -> float:
@@ -209,6 +210,47 @@ def test_solver_is_deterministic_and_result_pickles():
     np.testing.assert_array_equal(r1.payoffs, r2.payoffs)
     np.testing.assert_array_equal(r1.schedule.times, r2.schedule.times)
     assert r1.status == r2.status
+
+
+def test_memoized_sweeps_do_not_change_results():
+    """The exact-result memo (sweep, response objective) is invisible: cold == hot, bitwise."""
+    import swarmocp.bestresponse as br_mod
+    import swarmocp.sweep as sweep_mod
+
+    game = get_case("ten-region")
+    x1, x2 = sample_states(10, 1, seed=3)
+    hot = solve_open_loop(game, x1[0], x2[0])
+    sweep_mod._MEMO.clear()
+    br_mod._OBJ_MEMO.clear()
+    cold = solve_open_loop(game, x1[0], x2[0])
+    for r in (hot, cold):
+        assert r.success
+    np.testing.assert_array_equal(hot.payoffs, cold.payoffs)
+    np.testing.assert_array_equal(hot.schedule.times, cold.schedule.times)
+    np.testing.assert_array_equal(hot.schedule.u1, cold.schedule.u1)
+    np.testing.assert_array_equal(hot.schedule.u2, cold.schedule.u2)
+    # a returned array is a fresh copy: mutating it does not poison the memo
+    _, u = extremal_control(game, np.arange(10.0))
+    u[:] = -1.0
+    assert np.all(extremal_control(game, np.arange(10.0))[1] >= 0.0)
+
+
+@pytest.mark.parametrize("case", ["four-region", "ten-region"])
+def test_anderson_shooting_reaches_the_plain_iterations_pmp_point(case):
+    from swarmocp.shooting import initial_guess, shoot
+
+    game = get_case(case)
+    X1, X2 = sample_states(game.n_vertices, 6, seed=0)
+    agree = 0
+    for x1, x2 in zip(X1, X2, strict=True):
+        s1, s2 = initial_guess(game, x1, x2, "gradient")
+        plain = shoot(game, x1, x2, s1, s2, max_iter=200, anderson=0)
+        fast = shoot(game, x1, x2, s1, s2, max_iter=200)
+        if plain.converged and fast.converged:
+            np.testing.assert_allclose(fast.s1.final, plain.s1.final, atol=1e-10)
+            np.testing.assert_allclose(fast.s2.final, plain.s2.final, atol=1e-10)
+            agree += 1
+    assert agree >= 3
 
 
 def test_bimatrix_adapter_matching_pennies_and_selection():
