@@ -59,14 +59,14 @@ def _quick() -> list[CaseBudget]:
     # Reduced step counts (the presets' full runs are in docs/pinn.md and docs/nashq.md).
     return [
         CaseBudget(key="two-region", case="two-region", n_states=200,
-                   pinn_overrides={"steps": 10_000}, nashq=True, n_gap=40, n_guided=10),
+                   pinn_overrides={"steps": 10_000}, nashq=True, n_gap=30, n_guided=10),
         CaseBudget(key="four-region-alpha20", case="four-region", alpha=20.0, n_states=20,
-                   pinn_overrides={"steps": 4000}, report=False),
+                   pinn_overrides={"steps": 3000}, report=False),
         CaseBudget(key="four-region", case="four-region", n_states=100,
-                   pinn_overrides={"steps": 6000}, nashq=True, n_gap=25, n_guided=10,
+                   pinn_overrides={"steps": 6000}, nashq=True, n_gap=20, n_guided=10,
                    temperature_from="four-region-alpha20"),
         CaseBudget(key="four-region-alpha0.5", case="four-region", alpha=0.5, n_states=100,
-                   pinn_overrides={"steps": 4000}, n_gap=10, n_guided=0),
+                   pinn_overrides={"steps": 3000}, n_gap=10, n_guided=0),
         CaseBudget(key="ten-region", case="ten-region", n_states=40, temperature_alpha=None,
                    pinn_overrides={"steps": 1500}, n_gap=8, n_guided=4),
     ]
