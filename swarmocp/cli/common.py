@@ -12,7 +12,8 @@ import numpy as np
 from ..cases import CASES, load_game
 from ..game import SwarmGame
 
-__all__ = ["CLIError", "add_game_options", "game_from_args", "parse_density", "print_json"]
+__all__ = ["CLIError", "add_game_options", "game_from_args", "parse_density", "print_json",
+           "require_torch"]
 
 
 class CLIError(Exception):
@@ -56,3 +57,11 @@ def print_json(obj: Any) -> None:
     """One JSON object on stdout (NaN written as null)."""
     text = json.dumps(obj, default=_default, allow_nan=True)
     sys.stdout.write(text.replace("NaN", "null") + "\n")
+
+
+def require_torch(command: str, extra: str) -> None:
+    """Raise :class:`CLIError` with an install hint if torch is missing."""
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        raise CLIError(f"{command} needs torch: pip install 'swarmocp[{extra}]'") from None

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
-from .common import add_game_options, game_from_args, print_json
+from .common import add_game_options, game_from_args, print_json, require_torch
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -30,12 +29,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        import torch  # noqa: F401
-    except ImportError:
-        print("swarmocp: error: train-nashq needs torch: pip install 'swarmocp[nashq]'",
-              file=sys.stderr)
-        return 2
+    require_torch("train-nashq", "nashq")
     from nashq import load_config, train
 
     game = game_from_args(args)

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
-from .common import add_game_options, game_from_args, print_json
+from .common import add_game_options, game_from_args, print_json, require_torch
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -34,12 +33,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        import torch  # noqa: F401
-    except ImportError:
-        print("swarmocp: error: train-pinn needs torch: pip install 'swarmocp[pinn]'",
-              file=sys.stderr)
-        return 2
+    require_torch("train-pinn", "pinn")
     from pinn import load_config, supervision_from_dataset, train
 
     game = game_from_args(args)
