@@ -56,19 +56,21 @@ class CaseBudget:
 
 
 def _quick() -> list[CaseBudget]:
-    # Reduced step counts (the presets' full runs are in docs/pinn.md and docs/nashq.md).
+    # Reduced budgets (the presets' full runs are in docs/pinn.md and docs/nashq.md):
+    # measured at about 8 minutes on a quiet 2-core CPU.
     return [
-        CaseBudget(key="two-region", case="two-region", n_states=200,
-                   pinn_overrides={"steps": 10_000}, nashq=True, n_gap=30, n_guided=10),
+        CaseBudget(key="two-region", case="two-region", n_states=1000,
+                   pinn_overrides={"steps": 30_000}, nashq=True, n_gap=100, n_guided=20),
         CaseBudget(key="four-region-alpha20", case="four-region", alpha=20.0, n_states=20,
-                   pinn_overrides={"steps": 3000}, report=False),
-        CaseBudget(key="four-region", case="four-region", n_states=100,
-                   pinn_overrides={"steps": 6000}, nashq=True, n_gap=20, n_guided=10,
+                   pinn_overrides={"steps": 6000}, report=False),
+        CaseBudget(key="four-region", case="four-region", n_states=150,
+                   pinn_overrides={"steps": 20_000}, nashq=True,
+                   nashq_overrides={"episodes": 200}, n_gap=50, n_guided=20,
                    temperature_from="four-region-alpha20"),
-        CaseBudget(key="four-region-alpha0.5", case="four-region", alpha=0.5, n_states=100,
-                   pinn_overrides={"steps": 3000}, n_gap=10, n_guided=0),
-        CaseBudget(key="ten-region", case="ten-region", n_states=40, temperature_alpha=None,
-                   pinn_overrides={"steps": 1500}, n_gap=8, n_guided=4),
+        CaseBudget(key="four-region-alpha0.5", case="four-region", alpha=0.5, n_states=150,
+                   pinn_overrides={"steps": 10_000}, n_gap=20, n_guided=0),
+        CaseBudget(key="ten-region", case="ten-region", n_states=150, temperature_alpha=None,
+                   pinn_overrides={"steps": 3000}, n_gap=20, n_guided=10),
     ]
 
 
