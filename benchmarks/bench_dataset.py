@@ -40,7 +40,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="bench-dataset.json")
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--scaling-n", type=int, default=400,
+    ap.add_argument("--scaling-n", type=int, default=1000,
                     help="four-region states for the 1-vs-2-worker comparison")
     args = ap.parse_args()
     n_big = 100 if args.quick else 1000

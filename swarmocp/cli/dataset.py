@@ -33,8 +33,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="solver options for solve_open_loop as a JSON object")
     p.add_argument("--overwrite", action="store_true",
                    help="replace an existing dataset made with other parameters")
-    p.add_argument("--checkpoint-s", type=float, default=10.0,
-                   help="seconds between atomic rewrites of the file (default 10)")
+    p.add_argument("--checkpoint-s", type=float, default=30.0,
+                   help="seconds between atomic rewrites of the file (default 30)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=run)

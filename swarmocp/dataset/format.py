@@ -178,14 +178,14 @@ def write_dataset(path: str | Path, meta: dict[str, Any], arrays: dict[str, np.n
             tr = f.create_group("trajectories")
             tr.create_dataset("t", data=arrays["t"])
             for k in ("x1", "x2", "lam1", "lam2", "u1", "u2"):
-                tr.create_dataset(k, data=arrays[k], compression="gzip", compression_opts=4,
+                tr.create_dataset(k, data=arrays[k], compression="gzip", compression_opts=1,
                                   shuffle=True)
             sc = f.create_group("schedules")
             for k in ("offsets", "u_offsets", "times", "u1", "u2"):
                 sc.create_dataset(k, data=arrays[f"schedule_{k}"])
             pts = f.create_group("points")
             for k, v in _points_table(arrays).items():
-                pts.create_dataset(k, data=v, compression="gzip", compression_opts=4,
+                pts.create_dataset(k, data=v, compression="gzip", compression_opts=1,
                                    shuffle=True)
         os.replace(tmp, path)
     finally:

@@ -204,7 +204,7 @@ def generate_dataset(
     options: dict[str, Any] | None = None,
     grid_intervals: int = 100,
     chunk_size: int | None = None,
-    checkpoint_s: float = 10.0,
+    checkpoint_s: float = 30.0,
     progress: bool | None = None,
 ) -> dict[str, Any]:
     """Solve ``n`` initial states and write (or resume) the dataset at ``out``.
@@ -290,7 +290,7 @@ def generate_dataset(
     resumed = int(store.a["done"].sum())
 
     todo = np.flatnonzero(~store.a["done"])
-    size = chunk_size or max(1, min(16, math.ceil(todo.size / (8 * workers)) if todo.size else 1))
+    size = chunk_size or max(1, min(4, math.ceil(todo.size / (8 * workers)) if todo.size else 1))
     tasks = _chunks(todo, size)
     game_toml = game.to_toml()
 
