@@ -9,7 +9,7 @@ unchanged (datasets resume; models and reports are skipped when their
 ``*.inputs.json`` matches).
 
 Two budgets: ``quick`` (the default; reduced sizes so the whole run fits in
-about 15 minutes on a 2-core CPU, each report states them) and ``paper`` (the
+about 8 minutes on a quiet 2-core CPU, each report states them) and ``paper`` (the
 paper's sizes: 1000 / 150 / 150 states, the paper's training schedules).
 """
 

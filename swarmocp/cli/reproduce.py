@@ -17,7 +17,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "artifacts.")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--quick", dest="mode", action="store_const", const="quick",
-                   help="reduced budgets, about 15 min on a 2-core CPU (default)")
+                   help="reduced budgets, about 8 min on a 2-core CPU (default)")
     g.add_argument("--paper", dest="mode", action="store_const", const="paper",
                    help="the paper's sizes (hours on a CPU)")
     p.set_defaults(mode="quick")
