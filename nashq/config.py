@@ -12,10 +12,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from swarmocp.configfile import read_config_spec
 
 from .env import DEFAULT_DT
 from .stage import METHODS
@@ -190,20 +191,8 @@ def load_config(spec: str | Path | None = None) -> NashQConfig:
     """A preset name, or a TOML file (optional ``preset = "..."`` key, then overrides)."""
     if spec is None:
         return NashQConfig()
-    if str(spec) in PRESETS:
-        return PRESETS[str(spec)]
-    path = Path(spec)
-    if not path.suffix == ".toml":
-        raise ValueError(f"config must be a preset ({', '.join(PRESETS)}) or a .toml file; "
-                         f"got {str(spec)!r}")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ValueError(f"cannot read config file {str(path)!r}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: malformed TOML: {exc}") from None
-    preset = data.pop("preset", None)
-    if preset is not None and preset not in PRESETS:
-        raise ValueError(f"{path}: `preset` must be one of {sorted(PRESETS)}; got {preset!r}")
-    return NashQConfig.from_dict(data, base=PRESETS[preset] if preset else None,
-                                 source=str(path))
+    base_name, data, source = read_config_spec(spec, tuple(PRESETS))
+    base = PRESETS[base_name] if base_name else None
+    if not data and base is not None:
+        return base
+    return NashQConfig.from_dict(data, base=base, source=source)

@@ -18,10 +18,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
+
+from swarmocp.configfile import read_config_spec
 
 __all__ = ["PRESETS", "PINNConfig", "load_config", "preset"]
 
@@ -226,20 +227,8 @@ def load_config(spec: str | Path | None, game: Any = None) -> PINNConfig:
     """A preset name or a TOML file path (with optional ``preset = "..."`` base)."""
     if spec is None:
         return preset("quick", game)
-    spec_s = str(spec)
-    if spec_s in PRESETS:
-        return preset(spec_s, game)
-    path = Path(spec_s)
-    if not path.suffix == ".toml":
-        raise ValueError(f"`config` must be a preset ({', '.join(PRESETS)}) or a .toml file; "
-                         f"got {spec_s!r}")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ValueError(f"cannot read config file {spec_s!r}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{spec_s}: malformed TOML: {exc}") from None
-    base_name = data.pop("preset", "quick")
-    base = preset(base_name, game)
-    merged = {**base.to_dict(), **data}
-    return PINNConfig.from_dict(merged, source=spec_s)
+    base_name, data, source = read_config_spec(spec, PRESETS)
+    base = preset(base_name or "quick", game)
+    if not data:
+        return base
+    return PINNConfig.from_dict({**base.to_dict(), **data}, source=source)

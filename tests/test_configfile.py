@@ -1,0 +1,36 @@
+"""One config-file format for the PINN and the Nash-DQN (preset name or TOML overrides)."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("torch")
+
+import nashq
+import pinn
+
+
+@pytest.mark.parametrize("load", [pinn.load_config, nashq.load_config])
+def test_both_loaders_share_the_format_and_errors(load, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("steps = = 3\n")
+    with pytest.raises(ValueError, match=r"bad.toml: malformed TOML"):
+        load(bad)
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text('preset = "huge"\n')
+    pattern = r"`preset` must be one of \['paper', 'quick'\]; got 'huge'"
+    with pytest.raises(ValueError, match=pattern):
+        load(wrong)
+    with pytest.raises(ValueError, match="cannot read config file"):
+        load(tmp_path / "missing.toml")
+    with pytest.raises(ValueError, match="must be a preset"):
+        load("fast")
+
+
+def test_overrides_apply_on_top_of_the_base_preset(tmp_path):
+    f = tmp_path / "p.toml"
+    f.write_text('preset = "quick"\nseed = 7\n')
+    assert pinn.load_config(f).seed == 7
+    assert pinn.load_config(f).width == pinn.preset("quick").width
+    assert nashq.load_config(f).seed == 7
+    assert nashq.load_config(f).episodes == nashq.PRESETS["quick"].episodes
