@@ -51,6 +51,9 @@ class OpenLoopSchedule:
         if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
             raise ValueError("`times` must be finite and strictly increasing")
         for name, u in (("u1", u1), ("u2", u2)):
+            if u.ndim != 2:
+                raise ValueError(f"`{name}` must be a 2-D array (one row of edge controls per "
+                                 f"interval); got shape {u.shape}")
             if u.shape[0] != t.size - 1:
                 raise ValueError(f"`{name}` must have one row per interval ({t.size - 1}); got "
                                  f"shape {u.shape}")

@@ -87,6 +87,8 @@ def test_schedule_and_simulation_errors(two_region):
         so.OpenLoopSchedule(times=[0, 1, 1], u1=[[0, 0]] * 2, u2=[[0, 0]] * 2)
     with pytest.raises(ValueError, match=r"`u1` must have one row per interval \(1\)"):
         so.OpenLoopSchedule(times=[0, 2.5], u1=[[0, 0]] * 2, u2=[[0, 0]])
+    with pytest.raises(ValueError, match=r"`u1` must be a 2-D array .*got shape \(1, 2, 2\)"):
+        so.OpenLoopSchedule(times=[0, 2.5], u1=[[[0, 0], [0, 0]]], u2=[[0, 0]])
     with pytest.raises(ValueError, match="`u2` must be finite"):
         so.OpenLoopSchedule(times=[0, 2.5], u1=[[0, 0]], u2=[[np.nan, 0]])
     bad = so.OpenLoopSchedule(times=[0, 2.5], u1=[[0, 3.0]], u2=[[0, 0]])
