@@ -2,7 +2,10 @@
 
 Measures, in one run on this machine:
 - four-region: certified samples per second with 1 and with 2 local workers (same seed; the
-  two datasets must be identical), and their ratio (target >= 1.8x);
+  two datasets must be identical), and their ratio (target >= 1.8x). A shared 2-core VM
+  varies by +-5% from run to run, so the pair is measured ``--repeat`` times (default 3,
+  alternating 1 and 2 workers) and the median of the per-pair ratios is reported, with
+  every pair;
 - two-region, 1000 states (the paper's validation size), all cores (target <= 60 s);
 - four-region, 1000 states, all cores (target <= 300 s).
 
@@ -19,6 +22,8 @@ import os
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 import swarmocp as so
 from swarmocp.dataset import generate_dataset, load_dataset
@@ -42,26 +47,41 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--scaling-n", type=int, default=1000,
                     help="four-region states for the 1-vs-2-worker comparison")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="1-vs-2-worker pairs measured (the median ratio is reported)")
     args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error(f"--repeat must be >= 1; got {args.repeat}")
     n_big = 100 if args.quick else 1000
     n_scale = 60 if args.quick else args.scaling_n
     res: dict = {"cpu_count": os.cpu_count()}
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
-        one = run("four-region", n_scale, 1, d / "w1.h5")
-        two = run("four-region", n_scale, 2, d / "w2.h5")
-        diffs = load_dataset(d / "w1.h5").differences(load_dataset(d / "w2.h5"))
+        pairs = []
+        diffs: list = []
+        for _ in range(args.repeat):
+            one = run("four-region", n_scale, 1, d / "w1.h5")
+            two = run("four-region", n_scale, 2, d / "w2.h5")
+            diffs += load_dataset(d / "w1.h5").differences(load_dataset(d / "w2.h5"))
+            pairs.append({"workers1": one, "workers2": two,
+                          "speedup": two["certified_per_s"] / one["certified_per_s"]})
+            print(f"  pair {len(pairs)}: 1 worker {one['wall_s']:.1f} s, 2 workers "
+                  f"{two['wall_s']:.1f} s, speedup {pairs[-1]['speedup']:.3f}x", flush=True)
+        speedups = sorted(p["speedup"] for p in pairs)
+        mid = pairs[[p["speedup"] for p in pairs].index(speedups[(len(pairs) - 1) // 2])]
         res["four_region_scaling"] = {
-            "n": n_scale, "workers1": one, "workers2": two,
-            "speedup": two["certified_per_s"] / one["certified_per_s"],
+            "n": n_scale, "workers1": mid["workers1"], "workers2": mid["workers2"],
+            "speedup": float(np.median(speedups)), "speedups": speedups, "pairs": pairs,
             "identical": not diffs, "differences": diffs,
         }
         res["two_region_1000"] = run("two-region", n_big, os.cpu_count() or 1, d / "t.h5")
         res["four_region_1000"] = run("four-region", n_big, os.cpu_count() or 1, d / "f.h5")
     sc = res["four_region_scaling"]
     print(f"four-region n={sc['n']}: 1 worker {sc['workers1']['certified_per_s']:.2f} cert/s, "
-          f"2 workers {sc['workers2']['certified_per_s']:.2f} cert/s, speedup "
-          f"{sc['speedup']:.2f}x (target >= 1.8), identical={sc['identical']}")
+          f"2 workers {sc['workers2']['certified_per_s']:.2f} cert/s, median speedup "
+          f"{sc['speedup']:.2f}x over {len(sc['speedups'])} pairs "
+          f"({', '.join(f'{v:.2f}' for v in sc['speedups'])}; target >= 1.8), "
+          f"identical={sc['identical']}")
     for key, target in (("two_region_1000", 60), ("four_region_1000", 300)):
         r = res[key]
         print(f"{key}: n={r['n']} wall {r['wall_s']:.1f} s (target <= {target} s), certified "
