@@ -10,7 +10,8 @@ Pipeline (docs/ground_truth.md):
    made exact by the hard-law sweep of its terminal costates.
 2. **Certification.** Best-response iteration from every distinct candidate
    (:func:`swarmocp.equilibrium.iterate_best_responses`) until neither player
-   gains more than ``tol``; on a best-response cycle or the round limit, a
+   gains more than ``tol``. If no candidate gives a pure equilibrium (cycles
+   or the round limit): optional seeded random restarts (``restarts``), then a
    double-oracle search for a mixed equilibrium.
 3. **Selection.** Among the distinct certified equilibria: pure before mixed,
    then the largest payoff sum ``J1 + J2`` (in two-region this is the closed
@@ -41,7 +42,7 @@ from .shooting import GUESSES, initial_guess, shoot
 from .simulate import costates, simulate
 from .sweep import merge_times, resample, switching_times
 
-__all__ = ["METHODS", "solve_open_loop"]
+__all__ = ["METHODS", "restart_guesses", "solve_open_loop"]
 
 METHODS = ("shooting", "solve_bvp")
 
@@ -53,6 +54,8 @@ _DEFAULTS: dict[str, Any] = {
     "guesses": ("gradient", "reverse"),
     "certify": True,
     "max_rounds": 30,
+    "restarts": 0,
+    "seed": 0,
     "double_oracle": True,
     "max_oracle": 25,
     "pmp_max_iter": 40,
@@ -93,7 +96,7 @@ def _check_options(game: SwarmGame, method: str, options: dict[str, Any]) -> dic
                                  f"[{g.times[0]}, {g.times[-1]}]")
     opts["guesses"] = guesses
     for key, low in (("max_rounds", 1), ("max_oracle", 1), ("pmp_max_iter", 0),
-                     ("output_points", 2)):
+                     ("output_points", 2), ("restarts", 0), ("seed", 0)):
         v = opts[key]
         if isinstance(v, bool) or not isinstance(v, int) or v < low:
             raise ValueError(f"`{key}` must be an integer >= {low}; got {v!r}")
@@ -197,6 +200,31 @@ def _mixed_result(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, eq: dict[
                           diagnostics=diagnostics, wall_time=time.perf_counter() - t0, **common)
 
 
+def _candidate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
+               spec: str | OpenLoopSchedule, guess: str, method: str, opts: dict[str, Any]
+               ) -> dict[str, Any]:
+    """One PMP candidate from one initial guess, with its diagnostics record."""
+    s1, s2 = initial_guess(game, x1_0, x2_0, spec)
+    if method == "shooting":
+        if opts["pmp_max_iter"] > 0:
+            sh = shoot(game, x1_0, x2_0, s1, s2, max_iter=opts["pmp_max_iter"])
+            s1, s2 = sh.s1, sh.s2
+            rec = {"guess": guess, "pmp_converged": sh.converged,
+                   "pmp_iterations": sh.iterations, "pmp_residual": sh.residual}
+        else:
+            rec = {"guess": guess, "pmp_converged": False, "pmp_iterations": 0,
+                   "pmp_residual": float("nan")}
+    else:
+        from .bvp import bvp_candidate
+        bv = bvp_candidate(game, x1_0, x2_0, s1, s2, **(opts["bvp_options"] or {}))
+        s1, s2 = bv.s1, bv.s2
+        rec = {"guess": guess, "pmp_converged": bv.converged,
+               "pmp_iterations": bv.iterations, "pmp_residual": bv.residual,
+               "bvp_status": bv.status, "bvp_message": bv.message}
+    rec["pmp_payoffs"] = np.asarray(game.payoffs(s1.final, s2.final), float).tolist()
+    return {"s1": s1, "s2": s2, **rec}
+
+
 def _candidates(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, method: str,
                 opts: dict[str, Any], diagnostics: dict[str, Any]) -> list[dict[str, Any]]:
     out: list[dict[str, Any]] = []
@@ -204,32 +232,34 @@ def _candidates(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, method: str
     for k, spec in enumerate(opts["guesses"]):
         # a schedule guess is e.g. a PINN's closed-loop controls
         guess = spec if isinstance(spec, str) else f"schedule {k}"
-        s1, s2 = initial_guess(game, x1_0, x2_0, spec)
-        if method == "shooting":
-            if opts["pmp_max_iter"] > 0:
-                sh = shoot(game, x1_0, x2_0, s1, s2, max_iter=opts["pmp_max_iter"])
-                s1, s2 = sh.s1, sh.s2
-                rec = {"guess": guess, "pmp_converged": sh.converged,
-                       "pmp_iterations": sh.iterations, "pmp_residual": sh.residual}
-            else:
-                rec = {"guess": guess, "pmp_converged": False, "pmp_iterations": 0,
-                       "pmp_residual": float("nan")}
-        else:
-            from .bvp import bvp_candidate
-            bv = bvp_candidate(game, x1_0, x2_0, s1, s2, **(opts["bvp_options"] or {}))
-            s1, s2 = bv.s1, bv.s2
-            rec = {"guess": guess, "pmp_converged": bv.converged,
-                   "pmp_iterations": bv.iterations, "pmp_residual": bv.residual,
-                   "bvp_status": bv.status, "bvp_message": bv.message}
-        rec["pmp_payoffs"] = np.asarray(game.payoffs(s1.final, s2.final), float).tolist()
+        cand = _candidate(game, x1_0, x2_0, spec, guess, method, opts)
+        rec = {k: v for k, v in cand.items() if k not in ("s1", "s2")}
         records.append(rec)
-        cand = {"s1": s1, "s2": s2, "guess": guess, **rec}
-        if any(_same((c["s1"].final, c["s2"].final), (s1.final, s2.final)) for c in out):
+        if any(_same((c["s1"].final, c["s2"].final), (cand["s1"].final, cand["s2"].final))
+               for c in out):
             rec["duplicate"] = True
             continue
         out.append(cand)
     diagnostics["candidates"] = records
     diagnostics["pmp_converged"] = any(r["pmp_converged"] for r in records)
+    return out
+
+
+def restart_guesses(game: SwarmGame, n: int, seed: int = 0) -> list[OpenLoopSchedule]:
+    """``n`` random two-arc bang-bang schedules (seeded): the restarts of :func:`solve_open_loop`.
+
+    Each player's control is at ``u_min`` or ``u_max`` on every edge (a fair
+    coin per edge and arc), with the switch at a uniform time in ``[0.2 T, 0.8 T]``.
+    """
+    rng = np.random.default_rng(seed)
+    lo, hi = game.graph.u_min_array, game.graph.u_max_array
+    T, E = game.horizon, game.n_edges
+    out = []
+    for _ in range(n):
+        times = np.array([0.0, rng.uniform(0.2, 0.8) * T, T])
+        u1 = np.where(rng.random((2, E)) < 0.5, lo, hi)
+        u2 = np.where(rng.random((2, E)) < 0.5, lo, hi)
+        out.append(OpenLoopSchedule(times=times, u1=u1, u2=u2))
     return out
 
 
@@ -255,8 +285,17 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
         computed and the status says whether it happens to be below ``tol``.
     max_rounds : int, default 30
         Best-response rounds per candidate.
+    restarts : int, default 0
+        When no guess leads to a certified pure equilibrium: up to this many
+        seeded random two-arc bang-bang guesses (:func:`restart_guesses`),
+        stopping at the first certified pure one, before the double oracle.
+        Costly (a full candidate each) and rarely needed: on ten-region state
+        12 of the benchmark the pure equilibrium took 30 restarts.
+    seed : int, default 0
+        Seed of the restarts (the result is deterministic).
     double_oracle : bool, default True
-        Search for a mixed equilibrium after a cycle or the round limit.
+        Search for a mixed equilibrium when no pure one was certified (over the
+        strategies visited by the first candidate that cycled or hit the limit).
     max_oracle : int, default 25
         Double-oracle iterations.
     pmp_max_iter : int, default 40
@@ -294,7 +333,7 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
         diagnostics["time_candidates_s"] = time.perf_counter() - t0
         if not opts["certify"]:
             return _uncertified(game, x1, x2, cands[0], opts, t0, diagnostics, br_opts)
-        return _certify(game, x1, x2, cands, opts, t0, diagnostics, br_opts)
+        return _certify(game, x1, x2, cands, opts, t0, diagnostics, br_opts, method)
     except Exception as exc:  # solver failure is data, never an exception
         return _failure(Status.NUMERICAL_ERROR, f"{type(exc).__name__}: {exc}", t0, diagnostics)
 
@@ -316,16 +355,19 @@ def _uncertified(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cand: dict[str
 
 def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[str, Any]],
              opts: dict[str, Any], t0: float, diagnostics: dict[str, Any],
-             br_opts: dict[str, Any]) -> OpenLoopResult:
+             br_opts: dict[str, Any], method: str = "shooting") -> OpenLoopResult:
     tol = float(opts["tol"])
     found: list[dict[str, Any]] = []
     failures: list[dict[str, Any]] = []
-    rounds = []
-    for cand in cands:
-        if any(_same((e["s1"].final, e["s2"].final), (cand["s1"].final, cand["s2"].final))
-               for e in found if e["kind"] == "pure"):
-            continue
+    rounds: list[dict[str, Any]] = []
+
+    def pure_found() -> bool:
+        return any(e["kind"] == "pure" for e in found)
+
+    def iterate(cand: dict[str, Any]) -> None:
         known = [(e["s1"].final, e["s2"].final) for e in found if e["kind"] == "pure"]
+        if any(_same(k, (cand["s1"].final, cand["s2"].final)) for k in known):
+            return
         it = iterate_best_responses(game, x1, x2, cand["s1"], cand["s2"], tol=tol,
                                     max_rounds=opts["max_rounds"], br_options=br_opts,
                                     known=known, known_atol=SAME_EQUILIBRIUM_ATOL)
@@ -333,43 +375,58 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[s
                        "gains": it.gains.tolist(), "message": it.message,
                        "best_responses": it.n_best_responses})
         if it.status == "certified":
-            eq = {"kind": "pure", "s1": it.s1, "s2": it.s2, "gains": it.gains,
-                  "guess": cand["guess"],
-                  "detail": f"{it.message}, from guess {cand['guess']!r}"}
-            if not any(e["kind"] == "pure" and _same((e["s1"].final, e["s2"].final),
-                                                       (it.s1.final, it.s2.final))
-                       for e in found):
-                found.append(eq)
-            continue
-        if it.status == "known":
-            continue
-        fail = {"status": it.status, "message": it.message, "s1": it.s1, "s2": it.s2,
-                "gains": it.gains, "guess": cand["guess"]}
-        # the double oracle runs only while nothing is certified (a pure equilibrium is
-        # preferred anyway, and one mixed equilibrium is enough)
-        if it.status in ("cycle", "limit") and opts["double_oracle"] and not found:
-            do = double_oracle(game, x1, x2, it.pool1, it.pool2, tol=tol,
+            if not any(_same(k, (it.s1.final, it.s2.final)) for k in known):
+                found.append({"kind": "pure", "s1": it.s1, "s2": it.s2, "gains": it.gains,
+                              "guess": cand["guess"],
+                              "detail": f"{it.message}, from guess {cand['guess']!r}"})
+        elif it.status != "known":
+            failures.append({"status": it.status, "message": it.message, "s1": it.s1,
+                             "s2": it.s2, "gains": it.gains, "guess": cand["guess"],
+                             "pool1": it.pool1, "pool2": it.pool2, "rounds": rounds[-1]})
+
+    for cand in cands:
+        iterate(cand)
+    # no pure equilibrium from the guesses: seeded random restarts, first pure one wins
+    n_restarts = 0
+    if not pure_found() and opts["restarts"] > 0:
+        for k, spec in enumerate(restart_guesses(game, opts["restarts"], opts["seed"])):
+            cand = _candidate(game, x1, x2, spec, f"restart {k}", method, opts)
+            diagnostics["candidates"].append(
+                {key: v for key, v in cand.items() if key not in ("s1", "s2")})
+            n_restarts += 1
+            iterate(cand)
+            if pure_found():
+                break
+    diagnostics["restarts_used"] = n_restarts
+    restart_note = (f"; {n_restarts} random restart(s) found no pure equilibrium"
+                    if n_restarts and not pure_found() else "")
+    # still none: a mixed equilibrium by the double oracle over the first cycle's pools
+    cyc = [f for f in failures if f["status"] in ("cycle", "limit")]
+    if not pure_found() and cyc:
+        f = cyc[0]
+        if opts["double_oracle"]:
+            do = double_oracle(game, x1, x2, f["pool1"], f["pool2"], tol=tol,
                                max_iter=opts["max_oracle"], br_options=br_opts)
-            rounds[-1]["double_oracle"] = {"certified": do.certified, "message": do.message,
-                                           "iterations": do.iterations}
+            f["rounds"]["double_oracle"] = {"certified": do.certified, "message": do.message,
+                                            "iterations": do.iterations}
+            detail = f"{f['message']}{restart_note}; then {do.message}"
             if do.certified:
                 pure = int(np.sum(do.p > 1e-12)) == 1 and int(np.sum(do.q > 1e-12)) == 1
                 if pure:
                     i, j = int(np.argmax(do.p)), int(np.argmax(do.q))
                     found.append({"kind": "pure", "s1": do.pool1[i], "s2": do.pool2[j],
-                                  "gains": do.gains, "guess": cand["guess"],
-                                  "detail": f"{it.message}; then {do.message}"})
+                                  "gains": do.gains, "guess": f["guess"], "detail": detail})
                 else:
                     found.append({"kind": "mixed", "p": do.p, "q": do.q, "pool1": do.pool1,
                                   "pool2": do.pool2, "values": do.values, "gains": do.gains,
-                                  "guess": cand["guess"],
-                                  "detail": f"{it.message}; then {do.message}"})
-                continue
-            fail["message"] = f"{it.message}; {do.message}"
-        elif it.status in ("cycle", "limit"):
-            why = "disabled" if not opts["double_oracle"] else "not run (already certified)"
-            fail["message"] = f"{it.message}; double oracle {why}"
-        failures.append(fail)
+                                  "guess": f["guess"], "detail": detail})
+            else:
+                f["message"] = f"{f['message']}{restart_note}; {do.message}"
+        else:
+            f["message"] = f"{f['message']}{restart_note}; double oracle disabled"
+        if f is not failures[0]:
+            failures.remove(f)
+            failures.insert(0, f)
     diagnostics["best_response_iteration"] = rounds
     diagnostics["time_total_s"] = time.perf_counter() - t0
     if not found:

@@ -21,6 +21,7 @@ from swarmocp import (
 )
 from swarmocp.cli import main
 from swarmocp.equilibrium import solve_bimatrix
+from swarmocp.solve import restart_guesses
 from swarmocp.sweep import extremal_control
 
 
@@ -145,6 +146,36 @@ def test_best_response_cycle_without_double_oracle_is_a_failure():
     assert not r.success and r.status == Status.BEST_RESPONSE_CYCLE
     assert "cycle of period 2" in r.message and "double oracle disabled" in r.message
     assert r.nash_gap > 1e-5  # the returned (last) pair is exploitable, and says so
+
+
+def test_restarts_are_seeded_recorded_and_named_in_the_message():
+    game = get_case("four-region")
+    a, b = restart_guesses(game, 3, seed=5), restart_guesses(game, 3, seed=5)
+    for s, t in zip(a, b, strict=True):
+        np.testing.assert_array_equal(s.times, t.times)
+        np.testing.assert_array_equal(s.u1, t.u1)
+        assert set(np.unique(s.u1)) <= {0.0, 1.0} and s.n_intervals == 2
+    # state 36 (period-2 cycle): two restarts find no pure equilibrium either
+    x1, x2 = sample_states(4, 150, seed=0)
+    r = solve_open_loop(game, x1[36], x2[36], restarts=2)
+    assert r.diagnostics["restarts_used"] == 2
+    assert [c["guess"] for c in r.diagnostics["candidates"]][-2:] == ["restart 0", "restart 1"]
+    assert "2 random restart(s) found no pure equilibrium" in r.message
+    assert r.status == Status.CERTIFIED_MIXED
+
+
+@pytest.mark.slow
+def test_restarts_find_the_pure_equilibrium_the_guesses_miss():
+    """Ten-region state 12 (seed 0): every default guess cycles (period 4), yet a pure
+    equilibrium exists; random restarts reach it (30 of them with seed 0)."""
+    game = get_case("ten-region")
+    x1, x2 = sample_states(10, 150, seed=0)
+    base = solve_open_loop(game, x1[12], x2[12])
+    assert base.status == Status.CERTIFIED_MIXED
+    r = solve_open_loop(game, x1[12], x2[12], restarts=40)
+    assert r.status == Status.CERTIFIED_PURE and r.nash_gap <= 1e-5
+    assert r.diagnostics["selected"].startswith("restart")
+    assert np.all(r.payoffs > base.payoffs)  # the pure equilibrium is better for both
 
 
 def test_forced_failure_is_reported_as_failure():
