@@ -167,11 +167,8 @@ def _opponents(game: SwarmGame, y: np.ndarray, weights: np.ndarray | None
 def response_objective(game: SwarmGame, x: np.ndarray, Y: np.ndarray, w: np.ndarray
                        ) -> tuple[float, np.ndarray]:
     """``phi(x) = sum_j w_j S_a(x - y_j)`` and its gradient (the terminal costate)."""
-    alg = game.algebra
-    W = x[None, :] - Y
-    val = float(w @ alg.boltzmann(W)[:, 0])
-    grad = w @ alg.boltzmann_grad(W)
-    return val, grad
+    S, dS = game.algebra.boltzmann_and_grad(x[None, :] - Y)
+    return float(w @ S[:, 0]), w @ dS
 
 
 def _negated(prob: _GridProblem) -> Any:

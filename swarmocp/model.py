@@ -140,9 +140,13 @@ class GameAlgebra:
 
     def boltzmann_grad(self, w: Any) -> Any:
         """``dS_a/dw_j = softmax_j(a w) [1 + a (w_j - S_a(w))]`` (the paper's Eq. for grad S)."""
+        return self.boltzmann_and_grad(w)[1]
+
+    def boltzmann_and_grad(self, w: Any) -> tuple[Any, Any]:
+        """``(S_a(w), grad S_a(w))`` from one softmax (shapes ``(..., 1)`` and ``(..., M)``)."""
         p = self.softmax(w)
         s = self.ops.sum(w * p)
-        return p * (1.0 + self.alpha * (w - s))
+        return s, p * (1.0 + self.alpha * (w - s))
 
     def payoffs(self, x1: Any, x2: Any) -> tuple[Any, Any]:
         """Terminal payoffs ``g_1 = S_a(x1 - x2)``, ``g_2 = S_a(x2 - x1)``, each ``(..., 1)``."""

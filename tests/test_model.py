@@ -123,6 +123,18 @@ def test_boltzmann_is_stable_for_large_alpha():
     assert np.all(np.isfinite(alg.boltzmann_grad(w)))
 
 
+def test_boltzmann_and_grad_matches_the_value_and_central_differences():
+    alg = so.get_case("four-region", alpha=3.0).algebra
+    w = np.random.default_rng(5).uniform(-1, 1, (7, 4))
+    s, ds = alg.boltzmann_and_grad(w)
+    assert np.allclose(s, alg.boltzmann(w), atol=1e-14)
+    h = 1e-6
+    fd = np.stack([(alg.boltzmann(w + h * np.eye(4)[j]) - alg.boltzmann(w - h * np.eye(4)[j]))
+                   [:, 0] / (2 * h) for j in range(4)], -1)
+    assert np.allclose(ds, fd, atol=1e-8)
+    assert np.allclose(alg.boltzmann_grad(w), ds)
+
+
 def test_casadi_ops_and_numpy_ops_give_the_same_smoothed_law(four_region):
     x = np.array([0.1, 0.2, 0.3, 0.4])
     lam = np.array([0.5, -0.2, 0.1, 0.0])
