@@ -4,6 +4,9 @@ For each preset and temperature, ``--n`` Dirichlet(1) initial states (seed 0,
 :func:`swarmocp.sample_states`) are solved in this one process by
 
 - ``shooting``: the default method (exact-sweep PMP shooting + certification),
+- ``shooting+restarts``: the same with ``restarts=40`` (seeded random restarts
+  tried only on states where no guess reaches a pure equilibrium; not in the
+  default ``--variants``),
 - ``solve_bvp``: the paper's approach, without certification (its PMP
   candidate, judged by its Nash gap) and with certification (the same
   best-response iteration / double oracle as the default).
@@ -38,6 +41,8 @@ from swarmocp import get_case, sample_states, simulate, solve_open_loop
 
 VARIANTS = {
     "shooting": {"method": "shooting"},
+    # opt-in: seeded random restarts where no guess reaches a pure equilibrium
+    "shooting+restarts": {"method": "shooting", "restarts": 40},
     "solve_bvp": {"method": "solve_bvp", "certify": False},
     "solve_bvp+cert": {"method": "solve_bvp"},
 }
@@ -97,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--n", type=int, default=150, help="states per (case, alpha)")
     p.add_argument("--bvp-n", type=int, default=None,
                    help="states per (case, alpha) for the solve_bvp variants (default --n)")
-    p.add_argument("--variants", default=",".join(VARIANTS))
+    p.add_argument("--variants", default="shooting,solve_bvp,solve_bvp+cert")
     p.add_argument("--bvp-max-nodes", type=int, default=3000)
     p.add_argument("--journal", default="benchmarks/results/ground_truth.jsonl")
     p.add_argument("--out", default="benchmarks/results/ground_truth.json")
@@ -146,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     if bar is not None:
         bar.close()
     summary: dict[str, Any] = {"n": args.n, "bvp_n": args.bvp_n, "rows": []}
-    header = (f"{'case':<12} {'alpha':>5} {'method':<15} {'n':>4} {'PMP':>6} {'cert':>6} "
+    header = (f"{'case':<12} {'alpha':>5} {'method':<17} {'n':>4} {'PMP':>6} {'cert':>6} "
               f"{'pure':>6} {'mixed':>6} {'J1':>8} {'J2':>8} {'med s':>7} {'max s':>7} "
               f"{'ratio':>6} {'cpu s':>6}  failures")
     print(header)
@@ -167,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
                 summary["rows"].append(s)
                 fails = {k: c for k, c in s["statuses"].items() if not k.startswith("CERTIFIED")}
                 J = s["mean_payoffs_certified"]
-                print(f"{case:<12} {alpha:>5g} {v:<15} {s['n']:>4} {s['pmp_converged']:>6.1%} "
+                print(f"{case:<12} {alpha:>5g} {v:<17} {s['n']:>4} {s['pmp_converged']:>6.1%} "
                       f"{s['certified']:>6.1%} {s['pure']:>6.1%} {s['mixed']:>6.1%} "
                       f"{J[0]:>8.4f} {J[1]:>8.4f} {s['median_time']:>7.3f} "
                       f"{s['max_time']:>7.2f} {ratio:>6.2f} {s['median_cpu_time']:>6.3f}  "
