@@ -216,11 +216,16 @@ def preset(name: str, game: Any = None) -> PINNConfig:
         return PINNConfig(steps=30_000)
     # Beyond two regions equilibrium play gathers the swarms in a few regions, which
     # uniform samples barely cover: add boundary-biased and on-policy points.
-    # Step counts are the measured runs of docs/pinn.md (neither meets the 0.005 target yet).
-    spread = dict(batch_size=512, boundary_fraction=0.3, rollout_every=100, rollout_fraction=0.4)
+    # The costate term (used only with a dataset) weighs like the value term: it is what
+    # makes the feedback controls match the certified ones (docs/pinn.md, "Hybrid runs").
+    # Step counts are the measured runs of docs/pinn.md: ten regions meet the 0.01
+    # target with a dataset; four regions need examples/pinn-four-region-hybrid.toml
+    # (128 x 4) to come near 0.005.
+    spread = dict(batch_size=512, boundary_fraction=0.3, rollout_every=100, rollout_fraction=0.4,
+                  costate_weight=1.0)
     if m <= 4:
         return PINNConfig(width=64, depth=3, steps=60_000, **spread)
-    return PINNConfig(width=128, depth=5, steps=3000, **spread)
+    return PINNConfig(width=128, depth=5, steps=12_000, **spread)
 
 
 def load_config(spec: str | Path | None, game: Any = None) -> PINNConfig:

@@ -34,3 +34,20 @@ def test_overrides_apply_on_top_of_the_base_preset(tmp_path):
     assert pinn.load_config(f).width == pinn.preset("quick").width
     assert nashq.load_config(f).seed == 7
     assert nashq.load_config(f).episodes == nashq.PRESETS["quick"].episodes
+
+
+@pytest.mark.parametrize("case", ["four-region", "ten-region"])
+def test_the_example_hybrid_configs_load_for_their_case(case):
+    from pathlib import Path
+
+    import swarmocp as so
+
+    path = Path(__file__).resolve().parents[1] / "examples" / f"pinn-{case}-hybrid.toml"
+    game = so.get_case(case)
+    import tomllib
+
+    listed = tomllib.loads(path.read_text())
+    cfg = pinn.load_config(path, game).to_dict()
+    base = pinn.preset(listed.pop("preset"), game).to_dict()
+    assert {k: cfg[k] for k in listed} == listed
+    assert {k for k in cfg if cfg[k] != base[k]} == {k for k in listed if listed[k] != base[k]}
