@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import tomllib
+from pathlib import Path
+
 import pytest
 
 pytest.importorskip("torch")
 
 import nashq
 import pinn
+import swarmocp as so
 
 
 @pytest.mark.parametrize("load", [pinn.load_config, nashq.load_config])
@@ -38,14 +42,8 @@ def test_overrides_apply_on_top_of_the_base_preset(tmp_path):
 
 @pytest.mark.parametrize("case", ["four-region", "ten-region"])
 def test_the_example_hybrid_configs_load_for_their_case(case):
-    from pathlib import Path
-
-    import swarmocp as so
-
     path = Path(__file__).resolve().parents[1] / "examples" / f"pinn-{case}-hybrid.toml"
     game = so.get_case(case)
-    import tomllib
-
     listed = tomllib.loads(path.read_text())
     cfg = pinn.load_config(path, game).to_dict()
     base = pinn.preset(listed.pop("preset"), game).to_dict()
