@@ -3,10 +3,11 @@
 For each preset and temperature, ``--n`` Dirichlet(1) initial states (seed 0,
 :func:`swarmocp.sample_states`) are solved in this one process by
 
-- ``shooting``: the default method (exact-sweep PMP shooting + certification),
-- ``shooting+restarts``: the same with ``restarts=40`` (seeded random restarts
-  tried only on states where no guess reaches a pure equilibrium; not in the
-  default ``--variants``),
+- ``shooting``: the default method and options (exact-sweep PMP shooting +
+  certification; 40 screened random restarts on the states where no guess
+  reaches a pure equilibrium),
+- ``shooting-no-restarts``: the same with ``restarts=0`` (not in the default
+  ``--variants``),
 - ``solve_bvp``: the paper's approach, without certification (its PMP
   candidate, judged by its Nash gap) and with certification (the same
   best-response iteration / double oracle as the default).
@@ -40,9 +41,9 @@ import numpy as np
 from swarmocp import get_case, sample_states, simulate, solve_open_loop
 
 VARIANTS = {
-    "shooting": {"method": "shooting"},
-    # opt-in: seeded random restarts where no guess reaches a pure equilibrium
-    "shooting+restarts": {"method": "shooting", "restarts": 40},
+    "shooting": {"method": "shooting"},  # the defaults: 40 screened restarts where needed
+    # without the seeded random restarts (the defaults before 2026-12-15)
+    "shooting-no-restarts": {"method": "shooting", "restarts": 0},
     "solve_bvp": {"method": "solve_bvp", "certify": False},
     "solve_bvp+cert": {"method": "solve_bvp"},
 }

@@ -11,8 +11,9 @@ Pipeline (docs/ground_truth.md):
 2. **Certification.** Best-response iteration from every distinct candidate
    (:func:`swarmocp.equilibrium.iterate_best_responses`) until neither player
    gains more than ``tol``. If no candidate gives a pure equilibrium (cycles
-   or the round limit): optional seeded random restarts (``restarts``), then a
-   double-oracle search for a mixed equilibrium.
+   or the round limit): seeded random restarts (``restarts``, 40 by default;
+   each a PMP point from a random bang-bang guess, kept only if it nearly is an
+   equilibrium already), then a double-oracle search for a mixed equilibrium.
 3. **Selection.** Among the distinct certified equilibria: pure before mixed,
    then the largest payoff sum ``J1 + J2`` (in two-region this is the closed
    form of DESIGN.md §1), ties to the earliest guess. The others are returned
@@ -54,7 +55,7 @@ _DEFAULTS: dict[str, Any] = {
     "guesses": ("gradient", "reverse"),
     "certify": True,
     "max_rounds": 30,
-    "restarts": 0,
+    "restarts": None,  # 40 for method "shooting", 0 for "solve_bvp"
     "seed": 0,
     "double_oracle": True,
     "max_oracle": 25,
@@ -95,6 +96,8 @@ def _check_options(game: SwarmGame, method: str, options: dict[str, Any]) -> dic
                 raise ValueError(f"a guess schedule must span [0, T] = [0, {T}]; got "
                                  f"[{g.times[0]}, {g.times[-1]}]")
     opts["guesses"] = guesses
+    if opts["restarts"] is None:
+        opts["restarts"] = DEFAULT_RESTARTS if method == "shooting" else 0
     for key, low in (("max_rounds", 1), ("max_oracle", 1), ("pmp_max_iter", 0),
                      ("output_points", 2), ("restarts", 0), ("seed", 0)):
         v = opts[key]
@@ -105,6 +108,16 @@ def _check_options(game: SwarmGame, method: str, options: dict[str, Any]) -> dic
             raise ValueError(f"`{key}` must be a dict or None; got {opts[key]!r}")
     return opts
 
+
+#: Default ``restarts`` of method ``"shooting"`` (``"solve_bvp"``: 0, a collocation solve each).
+DEFAULT_RESTARTS = 40
+
+#: Best-response rounds from a restart's PMP point (one that needs more is dropped).
+RESTART_ROUNDS = 3
+
+#: Shooting iterations of a restart (most random guesses that reach a PMP point at all do
+#: so within a few; at alpha = 20 most never do, and they are the cost of a restart).
+RESTART_PMP_ITER = 15
 
 #: Equilibria whose final states differ by less than this (max norm) count as one.
 SAME_EQUILIBRIUM_ATOL = 5e-3
@@ -285,12 +298,21 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
         computed and the status says whether it happens to be below ``tol``.
     max_rounds : int, default 30
         Best-response rounds per candidate.
-    restarts : int, default 0
+    restarts : int, default 40 (method ``"shooting"``), 0 (``"solve_bvp"``)
         When no guess leads to a certified pure equilibrium: up to this many
         seeded random two-arc bang-bang guesses (:func:`restart_guesses`),
         stopping at the first certified pure one, before the double oracle.
-        Costly (a full candidate each) and rarely needed: on ten-region state
-        12 of the benchmark the pure equilibrium took 30 restarts.
+        Each restart shoots a PMP point from its guess (at most
+        :data:`RESTART_PMP_ITER` iterations); the point is screened
+        by cheap best responses (a lower bound of its Nash gap, which must be
+        at most ``tol``) and only then iterated, for at most
+        :data:`RESTART_ROUNDS` rounds and only until it reaches a pair an
+        earlier iteration went through. So a restart costs a shooting solve and
+        a cheap gap (~0.05 s in ten-region) unless its point nearly is an
+        equilibrium. On ten-region state 12 of the benchmark the pure
+        equilibrium is the 30th restart's point. 0 disables them; with
+        method ``"solve_bvp"`` they are off by default, since each of its
+        restarts is a collocation solve (seconds).
     seed : int, default 0
         Seed of the restarts (the result is deterministic).
     double_oracle : bool, default True
@@ -364,13 +386,30 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[s
     def pure_found() -> bool:
         return any(e["kind"] == "pure" for e in found)
 
-    def iterate(cand: dict[str, Any]) -> None:
+    seen: list[tuple[np.ndarray, np.ndarray]] = []  # pairs of iterations that found nothing
+
+    def iterate(cand: dict[str, Any], restart: bool = False) -> None:
         known = [(e["s1"].final, e["s2"].final) for e in found if e["kind"] == "pure"]
         if any(_same(k, (cand["s1"].final, cand["s2"].final)) for k in known):
             return
+        rounds_limit = opts["max_rounds"]
+        if restart:
+            # a restart is tried only if its PMP point survives the cheap best responses
+            # (a lower bound of the gap) and is iterated only briefly
+            from .bestresponse import nash_gap
+
+            screen = nash_gap(game, x1, x2, _pair_schedule(cand["s1"], cand["s2"]),
+                              **{**br_opts, "max_iter": 0, "n_polished": 0})
+            cand["screen_gap"] = screen.gap
+            if not screen.gap <= tol:
+                return
+            rounds_limit = min(rounds_limit, RESTART_ROUNDS)
         it = iterate_best_responses(game, x1, x2, cand["s1"], cand["s2"], tol=tol,
-                                    max_rounds=opts["max_rounds"], br_options=br_opts,
-                                    known=known, known_atol=SAME_EQUILIBRIUM_ATOL)
+                                    max_rounds=rounds_limit, br_options=br_opts,
+                                    known=known, known_atol=SAME_EQUILIBRIUM_ATOL,
+                                    seen=seen if restart else None)
+        if it.status != "certified":
+            seen.extend(it.visited)
         rounds.append({"guess": cand["guess"], "status": it.status, "rounds": it.rounds,
                        "gains": it.gains.tolist(), "message": it.message,
                        "best_responses": it.n_best_responses})
@@ -379,7 +418,7 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[s
                 found.append({"kind": "pure", "s1": it.s1, "s2": it.s2, "gains": it.gains,
                               "guess": cand["guess"],
                               "detail": f"{it.message}, from guess {cand['guess']!r}"})
-        elif it.status != "known":
+        elif it.status not in ("known", "seen") and not restart:  # restarts: diagnostics only
             failures.append({"status": it.status, "message": it.message, "s1": it.s1,
                              "s2": it.s2, "gains": it.gains, "guess": cand["guess"],
                              "pool1": it.pool1, "pool2": it.pool2, "rounds": rounds[-1]})
@@ -389,12 +428,13 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[s
     # no pure equilibrium from the guesses: seeded random restarts, first pure one wins
     n_restarts = 0
     if not pure_found() and opts["restarts"] > 0:
+        restart_opts = {**opts, "pmp_max_iter": min(opts["pmp_max_iter"], RESTART_PMP_ITER)}
         for k, spec in enumerate(restart_guesses(game, opts["restarts"], opts["seed"])):
-            cand = _candidate(game, x1, x2, spec, f"restart {k}", method, opts)
+            cand = _candidate(game, x1, x2, spec, f"restart {k}", method, restart_opts)
+            n_restarts += 1
+            iterate(cand, restart=True)
             diagnostics["candidates"].append(
                 {key: v for key, v in cand.items() if key not in ("s1", "s2")})
-            n_restarts += 1
-            iterate(cand)
             if pure_found():
                 break
     diagnostics["restarts_used"] = n_restarts

@@ -20,7 +20,8 @@ from swarmocp import (
     solve_open_loop,
 )
 from swarmocp.cli import main
-from swarmocp.equilibrium import solve_bimatrix
+from swarmocp.equilibrium import iterate_best_responses, solve_bimatrix
+from swarmocp.shooting import initial_guess
 from swarmocp.solve import restart_guesses
 from swarmocp.sweep import extremal_control
 
@@ -164,18 +165,51 @@ def test_restarts_are_seeded_recorded_and_named_in_the_message():
     assert r.status == Status.CERTIFIED_MIXED
 
 
-@pytest.mark.slow
-def test_restarts_find_the_pure_equilibrium_the_guesses_miss():
+def test_default_restarts_find_the_pure_equilibrium_the_guesses_miss():
     """Ten-region state 12 (seed 0): every default guess cycles (period 4), yet a pure
-    equilibrium exists; random restarts reach it (30 of them with seed 0)."""
+    equilibrium exists; the default restarts reach it (the 30th with seed 0), and the
+    screen keeps most restarts from being iterated at all."""
     game = get_case("ten-region")
     x1, x2 = sample_states(10, 150, seed=0)
-    base = solve_open_loop(game, x1[12], x2[12])
+    base = solve_open_loop(game, x1[12], x2[12], restarts=0)
     assert base.status == Status.CERTIFIED_MIXED
-    r = solve_open_loop(game, x1[12], x2[12], restarts=40)
+    r = solve_open_loop(game, x1[12], x2[12])
     assert r.status == Status.CERTIFIED_PURE and r.nash_gap <= 1e-5
-    assert r.diagnostics["selected"].startswith("restart")
+    assert r.diagnostics["selected"] == "restart 29"
+    assert r.diagnostics["restarts_used"] == 30
+    iterated = [b for b in r.diagnostics["best_response_iteration"]
+                if b["guess"].startswith("restart")]
+    assert 1 <= len(iterated) < 15 and all(b["rounds"] <= 3 for b in iterated)
+    screened = [c for c in r.diagnostics["candidates"] if c["guess"].startswith("restart")]
+    assert len(screened) == 30 and all(np.isfinite(c["screen_gap"]) for c in screened)
     assert np.all(r.payoffs > base.payoffs)  # the pure equilibrium is better for both
+
+
+def test_restarts_default_by_method():
+    game = get_case("two-region")
+    r = solve_open_loop(game, np.array([0.3, 0.7]), np.array([0.6, 0.4]), method="solve_bvp")
+    assert r.success and r.diagnostics["restarts_used"] == 0
+    with pytest.raises(ValueError, match="restarts"):
+        solve_open_loop(game, np.array([0.3, 0.7]), np.array([0.6, 0.4]), restarts=-1)
+
+
+def test_iteration_stops_where_an_earlier_one_went():
+    """`seen`: an iteration that starts on (or reaches) a pair of an earlier unsuccessful
+    iteration stops there, status "seen", instead of retracing the cycle."""
+    game = get_case("four-region")
+    x1, x2 = sample_states(4, 150, seed=0)
+    s1, s2 = initial_guess(game, x1[36], x2[36], "gradient")
+    first = iterate_best_responses(game, x1[36], x2[36], s1, s2)
+    assert first.status == "cycle" and len(first.visited) >= 2
+    again = iterate_best_responses(game, x1[36], x2[36], s1, s2, seen=first.visited)
+    assert again.status == "seen" and again.n_best_responses == 0 and again.rounds == 0
+    assert "starts a pair an earlier iteration went through" in again.message
+    # a different start that joins the first path stops when it reaches it
+    r1, r2 = initial_guess(game, x1[36], x2[36], "reverse")
+    joined = iterate_best_responses(game, x1[36], x2[36], r1, r2, seen=first.visited)
+    alone = iterate_best_responses(game, x1[36], x2[36], r1, r2)
+    assert joined.status in ("seen", alone.status)
+    assert joined.n_best_responses <= alone.n_best_responses
 
 
 def test_forced_failure_is_reported_as_failure():
