@@ -18,7 +18,10 @@ max wall time per solve (and median CPU time, robust to other jobs on the
 machine), and the median-time ratio to ``solve_bvp``. Every
 per-state record is appended to a JSONL journal, so an interrupted run resumes
 where it stopped (``--journal``); the summary goes to ``--out`` (JSON) and a
-table to stdout.
+table to stdout. Every solve starts with empty result memos
+(:func:`swarmocp.bestresponse.clear_memo`), so that a variant run after another
+on the same state does not reuse its exact sweeps (the per-game pattern tables
+are kept: they are built once per game, as in any long run).
 
     python benchmarks/bench_ground_truth.py                       # everything
     python benchmarks/bench_ground_truth.py --cases four-region --n 20
@@ -39,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from swarmocp import get_case, sample_states, simulate, solve_open_loop
+from swarmocp.bestresponse import clear_memo
 
 VARIANTS = {
     "shooting": {"method": "shooting"},  # the defaults: 40 screened restarts where needed
@@ -55,6 +59,7 @@ def _record(case: str, alpha: float, i: int, variant: str, x1: np.ndarray, x2: n
     kw = dict(VARIANTS[variant])
     if kw["method"] == "solve_bvp":
         kw["bvp_options"] = bvp_options
+    clear_memo()  # no variant profits from an earlier variant's sweeps of the same state
     t0, c0 = time.perf_counter(), time.process_time()
     r = solve_open_loop(game, x1, x2, **kw)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -129,9 +134,13 @@ def main(argv: list[str] | None = None) -> int:
         M = get_case(case).n_vertices
         X1, X2 = sample_states(M, args.n, seed=0)
         for alpha in alphas:
-            for v in variants:
-                n = args.n if v == "shooting" or args.bvp_n is None else min(args.n, args.bvp_n)
-                for i in range(n):
+            # interleaved (every variant on state i, then on state i + 1), so that a change
+            # in the machine's load during the run affects all variants alike
+            for i in range(args.n):
+                for v in variants:
+                    bvp = VARIANTS[v]["method"] == "solve_bvp"
+                    if bvp and args.bvp_n is not None and i >= args.bvp_n:
+                        continue
                     jobs.append((case, alpha, i, v, X1[i], X2[i]))
     todo = [j for j in jobs if j[:4] not in done]
     try:
@@ -152,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     if bar is not None:
         bar.close()
     summary: dict[str, Any] = {"n": args.n, "bvp_n": args.bvp_n, "rows": []}
-    header = (f"{'case':<12} {'alpha':>5} {'method':<17} {'n':>4} {'PMP':>6} {'cert':>6} "
+    header = (f"{'case':<12} {'alpha':>5} {'method':<20} {'n':>4} {'PMP':>6} {'cert':>6} "
               f"{'pure':>6} {'mixed':>6} {'J1':>8} {'J2':>8} {'med s':>7} {'max s':>7} "
               f"{'ratio':>6} {'cpu s':>6}  failures")
     print(header)
@@ -173,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
                 summary["rows"].append(s)
                 fails = {k: c for k, c in s["statuses"].items() if not k.startswith("CERTIFIED")}
                 J = s["mean_payoffs_certified"]
-                print(f"{case:<12} {alpha:>5g} {v:<17} {s['n']:>4} {s['pmp_converged']:>6.1%} "
+                print(f"{case:<12} {alpha:>5g} {v:<20} {s['n']:>4} {s['pmp_converged']:>6.1%} "
                       f"{s['certified']:>6.1%} {s['pure']:>6.1%} {s['mixed']:>6.1%} "
                       f"{J[0]:>8.4f} {J[1]:>8.4f} {s['median_time']:>7.3f} "
                       f"{s['max_time']:>7.2f} {ratio:>6.2f} {s['median_cpu_time']:>6.3f}  "

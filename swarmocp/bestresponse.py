@@ -45,6 +45,7 @@ from scipy.optimize import minimize
 from .game import SwarmGame
 from .policy import OpenLoopSchedule
 from .simulate import simulate
+from .sweep import clear_memo as sweep_clear_memo
 from .sweep import (
     compress,
     expm_batch,
@@ -56,7 +57,8 @@ from .sweep import (
     resample,
 )
 
-__all__ = ["BestResponse", "NashGap", "best_response", "nash_gap", "response_objective"]
+__all__ = ["BestResponse", "NashGap", "best_response", "clear_memo", "nash_gap",
+           "response_objective"]
 
 _GL_NODES = np.array([0.5 - np.sqrt(0.15), 0.5, 0.5 + np.sqrt(0.15)])
 _GL_WEIGHTS = np.array([5.0, 8.0, 5.0]) / 18.0
@@ -244,6 +246,12 @@ def _objective(game: SwarmGame, x: np.ndarray, Y: np.ndarray, w: np.ndarray
 
 
 _OBJ_MEMO: dict[tuple, tuple[float, np.ndarray]] = {}
+
+
+def clear_memo() -> None:
+    """Forget memoized objectives and exact sweeps (:func:`swarmocp.sweep.clear_memo`)."""
+    _OBJ_MEMO.clear()
+    sweep_clear_memo()
 
 
 def _polish(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, times: np.ndarray,

@@ -203,6 +203,14 @@ _MEMO: dict[tuple, tuple[np.ndarray, ...]] = {}
 _MEMO_MAX = 20000
 
 
+def clear_memo() -> None:
+    """Forget the memoized exact results (e.g. between timed runs of a benchmark).
+
+    Results never depend on the memo; only the time of a repeated computation does.
+    """
+    _MEMO.clear()
+
+
 def _memo_put(key: tuple, value: tuple[np.ndarray, ...]) -> None:
     if len(_MEMO) >= _MEMO_MAX:
         _MEMO.clear()

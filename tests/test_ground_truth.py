@@ -19,11 +19,12 @@ from swarmocp import (
     simulate,
     solve_open_loop,
 )
+from swarmocp.bestresponse import _OBJ_MEMO, clear_memo
 from swarmocp.cli import main
 from swarmocp.equilibrium import iterate_best_responses, solve_bimatrix
 from swarmocp.shooting import initial_guess
 from swarmocp.solve import restart_guesses
-from swarmocp.sweep import extremal_control
+from swarmocp.sweep import _MEMO, extremal_control
 
 
 def closed_form(game: SwarmGame, a: float, b: float) -> float:
@@ -402,3 +403,18 @@ def test_cli_bad_input_exits_2(argv, match, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert match in err and err.count("\n") == 1
+
+
+def test_results_do_not_depend_on_the_memo():
+    """The exact-result memos only save time: a solve after `clear_memo` is identical."""
+    game = get_case("four-region")
+    x1, x2 = sample_states(4, 3, seed=4)
+    warm = solve_open_loop(game, x1[1], x2[1])
+    assert _MEMO and _OBJ_MEMO
+    clear_memo()
+    assert not _MEMO and not _OBJ_MEMO
+    cold = solve_open_loop(game, x1[1], x2[1])
+    assert cold.status == warm.status
+    np.testing.assert_array_equal(cold.payoffs, warm.payoffs)
+    np.testing.assert_array_equal(cold.schedule.times, warm.schedule.times)
+    np.testing.assert_array_equal(cold.schedule.u1, warm.schedule.u1)
