@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from .bestresponse import nash_gap
 from .equilibrium import Strategy, double_oracle, iterate_best_responses
 from .game import SwarmGame
 from .policy import OpenLoopSchedule
@@ -363,8 +364,6 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
 def _uncertified(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cand: dict[str, Any],
                  opts: dict[str, Any], t0: float, diagnostics: dict[str, Any],
                  br_opts: dict[str, Any]) -> OpenLoopResult:
-    from .bestresponse import nash_gap
-
     sched = _pair_schedule(cand["s1"], cand["s2"])
     ng = nash_gap(game, x1, x2, sched, **br_opts)
     eq = {"s1": cand["s1"], "s2": cand["s2"], "gains": ng.gains,
@@ -396,8 +395,6 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[s
         if restart:
             # a restart is tried only if its PMP point survives the cheap best responses
             # (a lower bound of the gap) and is iterated only briefly
-            from .bestresponse import nash_gap
-
             screen = nash_gap(game, x1, x2, _pair_schedule(cand["s1"], cand["s2"]),
                               **{**br_opts, "max_iter": 0, "n_polished": 0})
             cand["screen_gap"] = screen.gap
