@@ -309,9 +309,11 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
         at most ``tol``) and only then iterated, for at most
         :data:`RESTART_ROUNDS` rounds and only until it reaches a pair an
         earlier iteration went through. So a restart costs a shooting solve and
-        a cheap gap (~0.05 s in ten-region) unless its point nearly is an
-        equilibrium. On ten-region state 12 of the benchmark the pure
-        equilibrium is the 30th restart's point. 0 disables them; with
+        a cheap gap (0.05-0.15 s in ten-region on a slow 2-core machine)
+        unless its point nearly is an equilibrium. On ten-region state 12 of
+        the benchmark the pure equilibrium is the 30th restart's point. At
+        alpha = 20, where most states have no pure equilibrium, restarts add
+        ~20% to those states' time. 0 disables them; with
         method ``"solve_bvp"`` they are off by default, since each of its
         restarts is a collocation solve (seconds).
     seed : int, default 0
