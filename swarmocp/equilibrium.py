@@ -72,8 +72,7 @@ def _index(pool: list[Strategy], s: Strategy) -> int:
 class IterationOutcome:
     """Result of :func:`iterate_best_responses`.
 
-    ``status``: ``"certified"``, ``"cycle"``, ``"limit"``, ``"known"``, ``"seen"`` or
-    ``"error"``. ``visited``: the final-state pairs the iteration went through.
+    ``status``: ``"certified"``, ``"cycle"``, ``"limit"``, ``"known"`` or ``"error"``.
     """
 
     status: str
@@ -85,7 +84,6 @@ class IterationOutcome:
     pool2: list[Strategy] = field(default_factory=list)
     message: str = ""
     n_best_responses: int = 0
-    visited: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
 
 
 def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
@@ -94,9 +92,7 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
                            br_options: dict[str, Any] | None = None,
                            cheap_rounds: bool = True,
                            known: list[tuple[np.ndarray, np.ndarray]] | None = None,
-                           known_atol: float = 5e-3,
-                           seen: list[tuple[np.ndarray, np.ndarray]] | None = None
-                           ) -> IterationOutcome:
+                           known_atol: float = 5e-3) -> IterationOutcome:
     """Alternate best responses from ``(s1, s2)`` until neither player gains more than ``tol``.
 
     Each round computes player 1's best response to player 2's final state
@@ -118,12 +114,6 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
 
     ``known``: final-state pairs of equilibria certified before; reaching one
     (within ``known_atol``) stops the iteration with status ``"known"``.
-
-    ``seen``: final-state pairs visited by earlier iterations that found no
-    equilibrium. Starting at or reaching one (within ``SAME_STATE_ATOL``)
-    stops the iteration with status ``"seen"``: from there it would retrace
-    that earlier path (the restarts of :func:`swarmocp.solve_open_loop` use it
-    so that each pays only until it joins a known cycle).
     """
     move_tol = tol / 10 if move_tol is None else move_tol
     full_opts = dict(br_options or {})
@@ -141,21 +131,8 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
             c1, c2, cg, crnd = cert
             return IterationOutcome("certified", c1, c2, cg, rnd, pool1, pool2,
                                     f"best responses gain at most {max(cg):.2e} in round "
-                                    f"{crnd} ({message})", n_br, visited)
-        return IterationOutcome(status, s1, s2, gains.copy(), rnd, pool1, pool2, message, n_br,
-                                visited)
-
-    def seen_before(rnd: int) -> IterationOutcome | None:
-        for a, b in seen or []:
-            if (np.max(np.abs(a - s1.final)) <= SAME_STATE_ATOL
-                    and np.max(np.abs(b - s2.final)) <= SAME_STATE_ATOL):
-                where = "starts" if rnd == 0 else f"reached in round {rnd}"
-                return finish("seen", rnd, f"{where} a pair an earlier iteration went "
-                              f"through without an equilibrium")
-        return None
-
-    if (out := seen_before(0)) is not None:
-        return out
+                                    f"{crnd} ({message})", n_br)
+        return IterationOutcome(status, s1, s2, gains.copy(), rnd, pool1, pool2, message, n_br)
 
     for rnd in range(1, max_rounds + 1):
         opts = cheap_opts if cheap else full_opts
@@ -192,22 +169,20 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
                 continue
             return IterationOutcome("certified", s1, s2, gains.copy(), rnd, pool1, pool2,
                                     f"best responses gain at most {max(gains):.2e} after "
-                                    f"{rnd} round(s)", n_br, visited)
+                                    f"{rnd} round(s)", n_br)
         cheap = use_cheap
         for a, b in known or []:
             if (np.max(np.abs(a - s1.final)) <= known_atol
                     and np.max(np.abs(b - s2.final)) <= known_atol):
                 return IterationOutcome("known", s1, s2, gains.copy(), rnd, pool1, pool2,
                                         f"reached an equilibrium found before in round {rnd}",
-                                        n_br, visited)
+                                        n_br)
         for k, (a, b) in enumerate(visited):
             if (np.max(np.abs(a - s1.final)) <= SAME_STATE_ATOL
                     and np.max(np.abs(b - s2.final)) <= SAME_STATE_ATOL):
                 return finish("cycle", rnd, f"best responses returned in round {rnd} to the "
                               f"pair visited after round {k} (cycle of period "
                               f"{len(visited) - k})")
-        if (out := seen_before(rnd)) is not None:
-            return out
         visited.append((s1.final, s2.final))
     return finish("limit", max_rounds, f"no fixed point within {max_rounds} best-response "
                   f"rounds (last gains {gains[0]:.2e}, {gains[1]:.2e})")

@@ -307,8 +307,7 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
         :data:`RESTART_PMP_ITER` iterations); the point is screened
         by cheap best responses (a lower bound of its Nash gap, which must be
         at most ``tol``) and only then iterated, for at most
-        :data:`RESTART_ROUNDS` rounds and only until it reaches a pair an
-        earlier iteration went through. So a restart costs a shooting solve and
+        :data:`RESTART_ROUNDS` rounds. So a restart costs a shooting solve and
         a cheap gap (0.05-0.15 s in ten-region on a slow 2-core machine)
         unless its point nearly is an equilibrium. On ten-region state 12 of
         the benchmark the pure equilibrium is the 30th restart's point. At
@@ -387,8 +386,6 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[s
     def pure_found() -> bool:
         return any(e["kind"] == "pure" for e in found)
 
-    seen: list[tuple[np.ndarray, np.ndarray]] = []  # pairs of iterations that found nothing
-
     def iterate(cand: dict[str, Any], restart: bool = False) -> None:
         known = [(e["s1"].final, e["s2"].final) for e in found if e["kind"] == "pure"]
         if any(_same(k, (cand["s1"].final, cand["s2"].final)) for k in known):
@@ -405,10 +402,7 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[s
             rounds_limit = min(rounds_limit, RESTART_ROUNDS)
         it = iterate_best_responses(game, x1, x2, cand["s1"], cand["s2"], tol=tol,
                                     max_rounds=rounds_limit, br_options=br_opts,
-                                    known=known, known_atol=SAME_EQUILIBRIUM_ATOL,
-                                    seen=seen if restart else None)
-        if it.status != "certified":
-            seen.extend(it.visited)
+                                    known=known, known_atol=SAME_EQUILIBRIUM_ATOL)
         rounds.append({"guess": cand["guess"], "status": it.status, "rounds": it.rounds,
                        "gains": it.gains.tolist(), "message": it.message,
                        "best_responses": it.n_best_responses})
@@ -417,7 +411,7 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[s
                 found.append({"kind": "pure", "s1": it.s1, "s2": it.s2, "gains": it.gains,
                               "guess": cand["guess"],
                               "detail": f"{it.message}, from guess {cand['guess']!r}"})
-        elif it.status not in ("known", "seen") and not restart:  # restarts: diagnostics only
+        elif it.status != "known" and not restart:  # restarts: diagnostics only
             failures.append({"status": it.status, "message": it.message, "s1": it.s1,
                              "s2": it.s2, "gains": it.gains, "guess": cand["guess"],
                              "pool1": it.pool1, "pool2": it.pool2, "rounds": rounds[-1]})

@@ -21,8 +21,7 @@ from swarmocp import (
 )
 from swarmocp.bestresponse import _OBJ_MEMO, clear_memo
 from swarmocp.cli import main
-from swarmocp.equilibrium import iterate_best_responses, solve_bimatrix
-from swarmocp.shooting import initial_guess
+from swarmocp.equilibrium import solve_bimatrix
 from swarmocp.solve import restart_guesses
 from swarmocp.sweep import _MEMO, extremal_control
 
@@ -192,25 +191,6 @@ def test_restarts_default_by_method():
     assert r.success and r.diagnostics["restarts_used"] == 0
     with pytest.raises(ValueError, match="restarts"):
         solve_open_loop(game, np.array([0.3, 0.7]), np.array([0.6, 0.4]), restarts=-1)
-
-
-def test_iteration_stops_where_an_earlier_one_went():
-    """`seen`: an iteration that starts on (or reaches) a pair of an earlier unsuccessful
-    iteration stops there, status "seen", instead of retracing the cycle."""
-    game = get_case("four-region")
-    x1, x2 = sample_states(4, 150, seed=0)
-    s1, s2 = initial_guess(game, x1[36], x2[36], "gradient")
-    first = iterate_best_responses(game, x1[36], x2[36], s1, s2)
-    assert first.status == "cycle" and len(first.visited) >= 2
-    again = iterate_best_responses(game, x1[36], x2[36], s1, s2, seen=first.visited)
-    assert again.status == "seen" and again.n_best_responses == 0 and again.rounds == 0
-    assert "starts a pair an earlier iteration went through" in again.message
-    # a different start that joins the first path stops when it reaches it
-    r1, r2 = initial_guess(game, x1[36], x2[36], "reverse")
-    joined = iterate_best_responses(game, x1[36], x2[36], r1, r2, seen=first.visited)
-    alone = iterate_best_responses(game, x1[36], x2[36], r1, r2)
-    assert joined.status in ("seen", alone.status)
-    assert joined.n_best_responses <= alone.n_best_responses
 
 
 def test_forced_failure_is_reported_as_failure():
