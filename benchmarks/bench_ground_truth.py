@@ -8,6 +8,9 @@ For each preset and temperature, ``--n`` Dirichlet(1) initial states (seed 0,
   reaches a pure equilibrium),
 - ``shooting-no-restarts``: the same with ``restarts=0`` (not in the default
   ``--variants``),
+- ``casadi`` and ``casadi-no-cert``: method ``"casadi"`` (CasADi multiple
+  shooting of the smoothed BVP with a rootfinder, then exact shooting),
+  with and without certification (not in the default ``--variants``),
 - ``solve_bvp``: the paper's approach, without certification (its PMP
   candidate, judged by its Nash gap) and with certification (the same
   best-response iteration / double oracle as the default).
@@ -48,6 +51,8 @@ VARIANTS = {
     "shooting": {"method": "shooting"},  # the defaults: 40 screened restarts where needed
     # without the seeded random restarts (the defaults before 2026-12-15)
     "shooting-no-restarts": {"method": "shooting", "restarts": 0},
+    "casadi": {"method": "casadi"},
+    "casadi-no-cert": {"method": "casadi", "certify": False},
     "solve_bvp": {"method": "solve_bvp", "certify": False},
     "solve_bvp+cert": {"method": "solve_bvp"},
 }

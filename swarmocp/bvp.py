@@ -31,7 +31,7 @@ from .simulate import costates, simulate
 from .sweep import extremal_control, merge_times, resample
 from .symbolic import symbolic
 
-__all__ = ["DEFAULT_SHARPNESS", "BVPOutcome", "bvp_candidate"]
+__all__ = ["DEFAULT_SHARPNESS", "BVPOutcome", "bvp_candidate", "exact_pair", "guess_mesh"]
 
 #: Continuation schedule of the smoothed law's sharpness (times the inverse switching scale).
 DEFAULT_SHARPNESS = (10.0, 30.0, 100.0, 300.0, 1000.0)
@@ -82,20 +82,9 @@ def bvp_candidate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strat
         Passed to :func:`scipy.integrate.solve_bvp`.
     """
     M = game.n_vertices
-    T = game.horizon
     sym = symbolic(game)
-    t = np.linspace(0.0, T, n_nodes)
-    grid = merge_times(s1.times, s2.times, t)
-    sched = OpenLoopSchedule(times=grid, u1=resample(s1.times, s1.u, grid),
-                             u2=resample(s2.times, s2.u, grid))
-    traj = simulate(game, sched, x1_0, x2_0)
-    l1, l2 = costates(game, traj)
-    idx = np.searchsorted(grid, t).clip(0, grid.size - 1)
-    y = np.vstack([traj.x1[idx].T, traj.x2[idx].T, l1[idx].T, l2[idx].T])
-    sig = np.abs(np.concatenate([game.algebra.switching(traj.x1, l1).ravel(),
-                                 game.algebra.switching(traj.x2, l2).ravel()]))
-    sig_scale = float(np.percentile(sig, 90)) if scale_sharpness and sig.size else 1.0
-    sig_scale = sig_scale if sig_scale > 1e-12 else 1.0
+    t = np.linspace(0.0, game.horizon, n_nodes)
+    y, sig_scale = guess_mesh(game, x1_0, x2_0, s1, s2, t, scale_sharpness)
     term = sym["terminal_costates"]
 
     def bc(ya: np.ndarray, yb: np.ndarray) -> np.ndarray:
@@ -130,11 +119,37 @@ def bvp_candidate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strat
             break
         mesh, y = sol.x, sol.y
         converged = stage == len(sharpness) - 1
-    # exact bang-bang version of the (last converged) smoothed solution
-    yT = y[:, -1]
-    c1, c2 = term(yT[:M], yT[M:2 * M])
-    n1 = Strategy.of(game, x1_0, *extremal_control(game, np.asarray(c1).ravel()), "solve_bvp")
-    n2 = Strategy.of(game, x2_0, *extremal_control(game, np.asarray(c2).ravel()), "solve_bvp")
+    n1, n2, residual = exact_pair(game, x1_0, x2_0, y[:, -1], "solve_bvp")
+    return BVPOutcome(converged, n1, n2, iterations, residual, status, message, k, mesh.size)
+
+
+def guess_mesh(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy,
+               s2: Strategy, t: np.ndarray, scale_sharpness: bool = True
+               ) -> tuple[np.ndarray, float]:
+    """The guess pair's joint state ``(x1, x2, lam1, lam2)`` at the times ``t``, shape
+    ``(4 M, t.size)`` (exact rollout and costates), and the sharpness scale: the 90th
+    percentile of its ``|sigma|`` (1 without ``scale_sharpness``)."""
+    grid = merge_times(s1.times, s2.times, t)
+    sched = OpenLoopSchedule(times=grid, u1=resample(s1.times, s1.u, grid),
+                             u2=resample(s2.times, s2.u, grid))
+    traj = simulate(game, sched, x1_0, x2_0)
+    l1, l2 = costates(game, traj)
+    idx = np.searchsorted(grid, t).clip(0, grid.size - 1)
+    y = np.vstack([traj.x1[idx].T, traj.x2[idx].T, l1[idx].T, l2[idx].T])
+    sig = np.abs(np.concatenate([game.algebra.switching(traj.x1, l1).ravel(),
+                                 game.algebra.switching(traj.x2, l2).ravel()]))
+    sig_scale = float(np.percentile(sig, 90)) if scale_sharpness and sig.size else 1.0
+    return y, (sig_scale if sig_scale > 1e-12 else 1.0)
+
+
+def exact_pair(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, yT: np.ndarray,
+               origin: str) -> tuple[Strategy, Strategy, float]:
+    """The exact bang-bang strategies for the terminal costates of a smoothed solution's
+    final joint state ``yT``, and how far their final states are from ``yT``'s."""
+    M = game.n_vertices
+    c1, c2 = symbolic(game)["terminal_costates"](yT[:M], yT[M:2 * M])
+    n1 = Strategy.of(game, x1_0, *extremal_control(game, np.asarray(c1).ravel()), origin)
+    n2 = Strategy.of(game, x2_0, *extremal_control(game, np.asarray(c2).ravel()), origin)
     residual = float(max(np.max(np.abs(n1.final - yT[:M])),
                          np.max(np.abs(n2.final - yT[M:2 * M]))))
-    return BVPOutcome(converged, n1, n2, iterations, residual, status, message, k, mesh.size)
+    return n1, n2, residual

@@ -5,6 +5,9 @@ Pipeline (docs/ground_truth.md):
 1. **Candidates.** For each initial guess (:data:`swarmocp.shooting.GUESSES`),
    a PMP point: method ``"shooting"`` (default) shoots on the terminal states
    with the exact hard bang-bang law (:mod:`swarmocp.shooting`); method
+   ``"casadi"`` solves the smoothed BVP by indirect multiple shooting with a
+   CasADi rootfinder and sharpness continuation (:mod:`swarmocp.multishoot`),
+   then shoots the exact hard-law PMP point from its result; method
    ``"solve_bvp"`` is the paper's approach, scipy's collocation on the
    smoothed BVP with sharpness continuation (:mod:`swarmocp.bvp`), its result
    made exact by the hard-law sweep of its terminal costates.
@@ -46,7 +49,7 @@ from .sweep import merge_times, resample, switching_times
 
 __all__ = ["METHODS", "restart_guesses", "solve_open_loop"]
 
-METHODS = ("shooting", "solve_bvp")
+METHODS = ("shooting", "casadi", "solve_bvp")
 
 #: Re-simulation must reproduce the solver's payoffs to this (absolute).
 RESIMULATION_ATOL = 1e-8
@@ -56,7 +59,7 @@ _DEFAULTS: dict[str, Any] = {
     "guesses": ("gradient", "reverse"),
     "certify": True,
     "max_rounds": 30,
-    "restarts": None,  # 40 for method "shooting", 0 for "solve_bvp"
+    "restarts": None,  # 40 for method "shooting", 0 for "casadi" and "solve_bvp"
     "seed": 0,
     "double_oracle": True,
     "max_oracle": 25,
@@ -64,6 +67,7 @@ _DEFAULTS: dict[str, Any] = {
     "output_points": 101,
     "br_options": None,
     "bvp_options": None,
+    "casadi_options": None,
 }
 
 
@@ -104,13 +108,17 @@ def _check_options(game: SwarmGame, method: str, options: dict[str, Any]) -> dic
         v = opts[key]
         if isinstance(v, bool) or not isinstance(v, int) or v < low:
             raise ValueError(f"`{key}` must be an integer >= {low}; got {v!r}")
-    for key in ("br_options", "bvp_options"):
+    for key in ("br_options", "bvp_options", "casadi_options"):
         if opts[key] is not None and not isinstance(opts[key], dict):
             raise ValueError(f"`{key}` must be a dict or None; got {opts[key]!r}")
+    if method == "casadi" and opts["casadi_options"]:
+        from .multishoot import check_options
+        check_options(opts["casadi_options"])
     return opts
 
 
-#: Default ``restarts`` of method ``"shooting"`` (``"solve_bvp"``: 0, a collocation solve each).
+#: Default ``restarts`` of method ``"shooting"`` (``"casadi"``, ``"solve_bvp"``: 0, each
+#: restart would be a continuation of smoothed solves).
 DEFAULT_RESTARTS = 40
 
 #: Best-response rounds from a restart's PMP point (one that needs more is dropped).
@@ -228,6 +236,21 @@ def _candidate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
         else:
             rec = {"guess": guess, "pmp_converged": False, "pmp_iterations": 0,
                    "pmp_residual": float("nan")}
+    elif method == "casadi":
+        from .multishoot import multiple_shooting_candidate
+        ms = multiple_shooting_candidate(game, x1_0, x2_0, s1, s2,
+                                         **(opts["casadi_options"] or {}))
+        rec = {"guess": guess, "casadi_converged": ms.converged,
+               "casadi_iterations": ms.iterations, "casadi_residual": ms.residual,
+               "casadi_status": ms.status, "casadi_message": ms.message}
+        s1, s2 = ms.s1, ms.s2
+        rec.update(pmp_converged=False, pmp_iterations=0, pmp_residual=ms.residual)
+        if opts["pmp_max_iter"] > 0:
+            # the smoothed solution made an exact PMP point of the hard law
+            sh = shoot(game, x1_0, x2_0, s1, s2, max_iter=opts["pmp_max_iter"])
+            s1, s2 = sh.s1, sh.s2
+            rec.update(pmp_converged=sh.converged, pmp_iterations=sh.iterations,
+                       pmp_residual=sh.residual)
     else:
         from .bvp import bvp_candidate
         bv = bvp_candidate(game, x1_0, x2_0, s1, s2, **(opts["bvp_options"] or {}))
@@ -286,8 +309,11 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
     game : SwarmGame
     x1_0, x2_0 : ndarray, shape (M,)
         Initial densities.
-    method : {"shooting", "solve_bvp"}
-        How PMP candidates are computed (certification is the same).
+    method : {"shooting", "casadi", "solve_bvp"}
+        How PMP candidates are computed (certification is the same): exact
+        shooting on the terminal states (default, the fastest); CasADi
+        multiple shooting of the smoothed BVP, then exact shooting from it; or
+        scipy's ``solve_bvp`` (the paper's method, a cross-check).
     tol : float, default 1e-5
         Nash-gap tolerance of the certificate.
     guesses : sequence of {"gradient", "hold", "reverse"} or OpenLoopSchedule
@@ -299,7 +325,7 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
         computed and the status says whether it happens to be below ``tol``.
     max_rounds : int, default 30
         Best-response rounds per candidate.
-    restarts : int, default 40 (method ``"shooting"``), 0 (``"solve_bvp"``)
+    restarts : int, default 40 (method ``"shooting"``), 0 (``"casadi"``, ``"solve_bvp"``)
         When no guess leads to a certified pure equilibrium: up to this many
         seeded random two-arc bang-bang guesses (:func:`restart_guesses`),
         stopping at the first certified pure one, before the double oracle.
@@ -313,8 +339,8 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
         the benchmark the pure equilibrium is the 30th restart's point. At
         alpha = 20, where most states have no pure equilibrium, restarts add
         ~20% to those states' time. 0 disables them; with
-        method ``"solve_bvp"`` they are off by default, since each of its
-        restarts is a collocation solve (seconds).
+        methods ``"casadi"`` and ``"solve_bvp"`` they are off by default, since
+        each of their restarts is a continuation of smoothed solves.
     seed : int, default 0
         Seed of the restarts (the result is deterministic).
     double_oracle : bool, default True
@@ -331,6 +357,9 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
         Passed to :func:`swarmocp.best_response`.
     bvp_options : dict, optional
         Passed to :func:`swarmocp.bvp.bvp_candidate` (method ``"solve_bvp"``).
+    casadi_options : dict, optional
+        Passed to :func:`swarmocp.multishoot.multiple_shooting_candidate`
+        (method ``"casadi"``: ``n_intervals``, ``substeps``, ``solver``, ``sharpness``, ...).
 
     Returns
     -------

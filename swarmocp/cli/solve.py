@@ -22,9 +22,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--random", action="store_true",
                    help="a Dirichlet(1) random initial state (see --seed)")
     p.add_argument("--seed", type=int, default=0, help="seed of --random (default 0)")
-    p.add_argument("--method", choices=("shooting", "solve_bvp"), default="shooting",
-                   help="PMP candidates: exact-sweep shooting (default) or the paper's "
-                   "solve_bvp; both are certified the same way")
+    p.add_argument("--method", choices=("shooting", "casadi", "solve_bvp"), default="shooting",
+                   help="PMP candidates: exact-sweep shooting (default), CasADi multiple "
+                   "shooting of the smoothed BVP (then made exact), or the paper's solve_bvp; "
+                   "all are certified the same way")
     p.add_argument("--tol", type=float, default=1e-5, help="Nash-gap tolerance (default 1e-5)")
     p.add_argument("--no-certify", action="store_true",
                    help="skip best-response iteration (report the PMP candidate's gap)")
