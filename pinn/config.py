@@ -67,6 +67,11 @@ class PINNConfig:
         Weights of the mean squared HJI residual and the boundary loss.
     value_weight, costate_weight : float
         Weights of the supervised losses (only with a dataset).
+    switching_weight : float
+        Weight of a supervised loss on the switching functions ``sigma_e =
+        x_s(e) (lam_t(e) - lam_s(e))`` of the network's own gradient against
+        those of the dataset's costates: the quantity the bang-bang law reads,
+        weighted by the mass on each edge's source (0 = off).
     data_batch : int
         Supervised samples per step.
     data_tau_power : float
@@ -113,6 +118,7 @@ class PINNConfig:
     terminal_weight: float = 10.0
     value_weight: float = 1.0
     costate_weight: float = 0.1
+    switching_weight: float = 0.0
     data_batch: int = 256
     data_tau_power: float = 1.0
     resample_every: int = 0
@@ -149,7 +155,8 @@ class PINNConfig:
             if isinstance(v, bool) or not isinstance(v, int | float) or not (
                     math.isfinite(v) and v > 0):
                 raise ValueError(f"`{key}` must be a number > 0; got {v!r}")
-        for key in ("residual_weight", "terminal_weight", "value_weight", "costate_weight"):
+        for key in ("residual_weight", "terminal_weight", "value_weight", "costate_weight",
+                    "switching_weight"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (
                     math.isfinite(v) and v >= 0):

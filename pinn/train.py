@@ -39,7 +39,7 @@ __all__ = ["TrainResult", "horizon_schedule", "lr_schedule", "resolve_device",
            "sample_points", "train"]
 
 LOG_COLUMNS = ("step", "phase", "lr", "tau_max", "loss", "residual_1", "residual_2",
-               "terminal", "data_value", "data_costate", "elapsed_s")
+               "terminal", "data_value", "data_costate", "data_switching", "elapsed_s")
 
 
 def resolve_device(device: str | torch.device | None) -> torch.device:
@@ -173,6 +173,7 @@ def _loss_terms(net: ValueNetwork, game: Any, cfg: PINNConfig, x1: torch.Tensor,
         loss = loss + cfg.terminal_weight * terms["terminal"]
     terms["data_value"] = zero
     terms["data_costate"] = zero
+    terms["data_switching"] = zero
     if data is not None and data_idx is not None:
         d = Supervision(*(t[data_idx] for t in data))
         ev = net.evaluate(d.x1, d.x2, d.tau)
@@ -182,6 +183,14 @@ def _loss_terms(net: ValueNetwork, game: Any, cfg: PINNConfig, x1: torch.Tensor,
         terms["data_costate"] = _masked_mse(own, target)
         loss = loss + cfg.value_weight * terms["data_value"] + (
             cfg.costate_weight * terms["data_costate"])
+        if cfg.switching_weight > 0:
+            # what the bang-bang law reads off the gradient: sigma_e = x_s (lam_t - lam_s)
+            alg = torch_algebra(game, d.x1.device, d.x1.dtype)
+            s_nn = torch.cat([alg.switching(d.x1, ev.lam1[:, 0]),
+                              alg.switching(d.x2, ev.lam2[:, 1])], -1)
+            s_ol = torch.cat([alg.switching(d.x1, d.lam1), alg.switching(d.x2, d.lam2)], -1)
+            terms["data_switching"] = _masked_mse(s_nn, s_ol)
+            loss = loss + cfg.switching_weight * terms["data_switching"]
     terms["loss"] = loss
     return terms
 

@@ -152,6 +152,11 @@ def test_supervised_loss_fits_closed_form_data(two_region: so.SwarmGame) -> None
     res = train(two_region, cfg, data=sup, progress=False)
     assert res.history[-1]["data_value"] < 0.2 * res.history[0]["data_value"]
     assert res.history[-1]["data_costate"] < res.history[0]["data_costate"]
+    assert res.history[-1]["data_switching"] == 0.0  # off by default
+    res = train(two_region, cfg.replace(costate_weight=0.0, switching_weight=10.0), data=sup,
+                progress=False)
+    first, last = res.history[0]["data_switching"], res.history[-1]["data_switching"]
+    assert 0 < last < 0.5 * first
 
 
 def closed_form_points(game: so.SwarmGame, n: int, seed: int) -> dict[str, np.ndarray]:
