@@ -76,6 +76,9 @@ def _record(case: str, alpha: float, i: int, variant: str, x1: np.ndarray, x2: n
             "payoffs": [float(v) for v in r.payoffs], "nash_gap": float(r.nash_gap),
             "wall_time": wall, "cpu_time": cpu,
             "pmp_converged": bool(r.diagnostics.get("pmp_converged", False)),
+            # method "casadi": did any candidate's smoothed multiple-shooting solve converge
+            "casadi_converged": any(c.get("casadi_converged", False)
+                                    for c in r.diagnostics.get("candidates", [])),
             "n_equilibria": int(r.diagnostics.get("n_equilibria", int(r.success))),
             "resimulation_error": resim, "message": r.message}
 
@@ -89,6 +92,7 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return {
         "n": n,
         "pmp_converged": sum(r["pmp_converged"] for r in rows) / n,
+        "casadi_converged": sum(r.get("casadi_converged", False) for r in rows) / n,
         "certified": len(cert) / n,
         "pure": sum(r["equilibrium"] == "pure" and r["success"] for r in rows) / n,
         "mixed": sum(r["equilibrium"] == "mixed" and r["success"] for r in rows) / n,
