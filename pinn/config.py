@@ -56,11 +56,6 @@ class PINNConfig:
     boundary_fraction, boundary_sharpness : float
         Share of each batch drawn towards the simplex faces and vertices, and
         how strongly (:func:`pinn.train.sample_points`; sharpness 1 = uniform).
-    tau_power : float
-        Fresh collocation points have time-to-go density proportional to
-        ``tau ** (tau_power - 1)`` on ``[0, tau_max]`` (1 = uniform; above 1
-        crowds them towards the start of the game, where the value is hardest
-        to fit and the closed loop's first decisions are made).
     lr, lr_final : float
         Adam step size, decaying exponentially from ``lr`` to ``lr_final``.
     residual_weight, terminal_weight : float
@@ -74,9 +69,6 @@ class PINNConfig:
         weighted by the mass on each edge's source (0 = off).
     data_batch : int
         Supervised samples per step.
-    data_tau_power : float
-        Supervised samples are drawn with probability proportional to
-        ``(tau / T) ** (data_tau_power - 1)`` (1 = uniform over the dataset's points).
     resample_every : int
         Residual-based adaptive resampling period in steps (0 = off).
     resample_pool, resample_keep : int
@@ -111,7 +103,6 @@ class PINNConfig:
     terminal_fraction: float = 0.0
     boundary_fraction: float = 0.0
     boundary_sharpness: float = 3.0
-    tau_power: float = 1.0
     lr: float = 3e-3
     lr_final: float = 1e-4
     residual_weight: float = 1.0
@@ -120,7 +111,6 @@ class PINNConfig:
     costate_weight: float = 0.1
     switching_weight: float = 0.0
     data_batch: int = 256
-    data_tau_power: float = 1.0
     resample_every: int = 0
     resample_pool: int = 8192
     resample_keep: int = 1024
@@ -161,11 +151,10 @@ class PINNConfig:
             if isinstance(v, bool) or not isinstance(v, int | float) or not (
                     math.isfinite(v) and v >= 0):
                 raise ValueError(f"`{key}` must be a number >= 0; got {v!r}")
-        for key in ("boundary_sharpness", "tau_power", "data_tau_power"):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (
-                    math.isfinite(v) and v >= 1):
-                raise ValueError(f"`{key}` must be a number >= 1; got {v!r}")
+        v = self.boundary_sharpness
+        if isinstance(v, bool) or not isinstance(v, int | float) or not (
+                math.isfinite(v) and v >= 1):
+            raise ValueError(f"`boundary_sharpness` must be a number >= 1; got {v!r}")
         for key in ("terminal_fraction", "resample_fraction", "boundary_fraction",
                     "rollout_fraction"):
             v = getattr(self, key)

@@ -73,19 +73,18 @@ def lr_schedule(step: int, config: PINNConfig) -> float:
 
 def sample_points(game: Any, n: int, tau_max: float, generator: torch.Generator, *,
                   terminal_fraction: float = 0.0, boundary_fraction: float = 0.0,
-                  boundary_sharpness: float = 3.0, tau_power: float = 1.0,
-                  device: torch.device | str = "cpu", dtype: torch.dtype = torch.float32
+                  boundary_sharpness: float = 3.0, device: torch.device | str = "cpu",
+                  dtype: torch.dtype = torch.float32
                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``n`` joint states on the simplices and time-to-go on ``[0, tau_max]``.
+    """``n`` joint states on the simplices and time-to-go uniform on ``[0, tau_max]``.
 
     States are uniform on each simplex (Dirichlet(1): normalized exponentials
     ``E_j``), except a share ``boundary_fraction`` drawn from normalized
     ``E_j ** boundary_sharpness``, which crowds points towards the faces and
     vertices. Equilibrium play drives the swarms there (mass gathers in few
     regions), and in more than two regions uniform samples leave those corners
-    nearly empty. Time-to-go has density proportional to ``tau ** (tau_power - 1)``
-    (``tau_max U ** (1 / tau_power)``; 1 = uniform). Returns ``x1, x2`` ``(n, M)`` and
-    ``tau`` ``(n, 1)``; the first ``round(terminal_fraction n)`` points have ``tau = 0``.
+    nearly empty. Returns ``x1, x2`` ``(n, M)`` and ``tau`` ``(n, 1)``; the first
+    ``round(terminal_fraction n)`` points have ``tau = 0``.
     """
     m = game.n_vertices
     e = -torch.log(torch.rand((2, n, m), generator=generator, device=device,
@@ -94,10 +93,7 @@ def sample_points(game: Any, n: int, tau_max: float, generator: torch.Generator,
     if nb:
         e[:, n - nb:] = e[:, n - nb:] ** boundary_sharpness
     x = e / e.sum(-1, keepdim=True)
-    tau = torch.rand((n, 1), generator=generator, device=device, dtype=dtype)
-    if tau_power != 1:
-        tau = tau ** (1.0 / tau_power)
-    tau = tau * tau_max
+    tau = torch.rand((n, 1), generator=generator, device=device, dtype=dtype) * tau_max
     n0 = round(terminal_fraction * n)
     if n0:
         tau[:n0] = 0.0
@@ -121,27 +117,6 @@ class TrainResult:
         from .policy import PINNModel
 
         return PINNModel(self.network, self.game, self.config)
-
-
-def _data_weights(data: Supervision, cfg: PINNConfig, horizon: float) -> torch.Tensor | None:
-    """Sampling weights ``(tau / T) ** (data_tau_power - 1)`` (None: uniform)."""
-    if cfg.data_tau_power == 1:
-        return None
-    w = (data.tau[:, 0] / horizon).clamp(0.0, 1.0) ** (cfg.data_tau_power - 1)
-    if not bool((w > 0).any()):
-        return None
-    return w
-
-
-def data_indices(data: Supervision, k: int, cfg: PINNConfig, horizon: float,
-                 gen: torch.Generator, weights: torch.Tensor | None = None) -> torch.Tensor:
-    """``k`` supervised sample indices (with replacement): uniform, or weighted towards the
-    start of the game by ``data_tau_power`` (:class:`~pinn.config.PINNConfig`)."""
-    if weights is None and cfg.data_tau_power != 1:
-        weights = _data_weights(data, cfg, horizon)
-    if weights is None:
-        return torch.randint(0, len(data), (k,), generator=gen, device=data.tau.device)
-    return torch.multinomial(weights, k, replacement=True, generator=gen)
 
 
 def _masked_mse(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -201,8 +176,8 @@ def _hard_points(net: ValueNetwork, game: Any, cfg: PINNConfig, tau_max: float,
     """The ``resample_keep`` points of a fresh pool with the largest ``|residual|``."""
     x1, x2, tau = sample_points(game, cfg.resample_pool, tau_max, gen,
                                 boundary_fraction=cfg.boundary_fraction,
-                                boundary_sharpness=cfg.boundary_sharpness,
-                                tau_power=cfg.tau_power, device=device, dtype=dtype)
+                                boundary_sharpness=cfg.boundary_sharpness, device=device,
+                                dtype=dtype)
     with torch.no_grad():  # input gradients are explicit, no autograd needed
         r = hji_residual(net, game, x1, x2, tau).residual.abs().sum(-1)
     idx = torch.topk(r, cfg.resample_keep).indices
@@ -282,7 +257,6 @@ def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
         data = data.to(dev, dtype)
         if len(data) == 0:
             data = None
-    data_weights = _data_weights(data, cfg, game.horizon) if data is not None else None
     start, elapsed, history = 0, 0.0, []
     hard: tuple[torch.Tensor, ...] | None = None
     pool: tuple[torch.Tensor, ...] | None = None
@@ -347,7 +321,7 @@ def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
                                         gen, terminal_fraction=cfg.terminal_fraction,
                                         boundary_fraction=cfg.boundary_fraction,
                                         boundary_sharpness=cfg.boundary_sharpness,
-                                        tau_power=cfg.tau_power, device=dev, dtype=dtype)
+                                        device=dev, dtype=dtype)
             for src, k in extra:
                 pick = torch.randint(0, src[0].shape[0], (k,), generator=gen, device=dev)
                 x1 = torch.cat([x1, src[0][pick]])
@@ -355,8 +329,8 @@ def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
                 tau = torch.cat([tau, src[2][pick]])
             idx = None
             if data is not None:
-                idx = data_indices(data, min(cfg.data_batch, len(data)), cfg, T, gen,
-                                   data_weights)
+                idx = torch.randint(0, len(data), (min(cfg.data_batch, len(data)),),
+                                    generator=gen, device=dev)
             terms = _loss_terms(net, game, cfg, x1, x2, tau, data, idx)
             opt.zero_grad(set_to_none=True)
             terms["loss"].backward()
@@ -413,11 +387,12 @@ def _lbfgs_polish(net: ValueNetwork, game: Any, cfg: PINNConfig, gen: torch.Gene
     x1, x2, tau = sample_points(game, cfg.lbfgs_batch, game.horizon, gen,
                                 terminal_fraction=cfg.terminal_fraction,
                                 boundary_fraction=cfg.boundary_fraction,
-                                boundary_sharpness=cfg.boundary_sharpness,
-                                tau_power=cfg.tau_power, device=dev, dtype=dtype)
+                                boundary_sharpness=cfg.boundary_sharpness, device=dev,
+                                dtype=dtype)
     idx = None
     if data is not None:
-        idx = data_indices(data, min(cfg.lbfgs_batch, len(data)), cfg, game.horizon, gen)
+        idx = torch.randint(0, len(data), (min(cfg.lbfgs_batch, len(data)),), generator=gen,
+                            device=dev)
     opt = torch.optim.LBFGS(net.parameters(), lr=1.0, max_iter=cfg.lbfgs_steps,
                             history_size=50, line_search_fn="strong_wolfe",
                             tolerance_grad=1e-12, tolerance_change=1e-14)

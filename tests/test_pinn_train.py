@@ -53,40 +53,6 @@ def test_sample_points_lie_on_the_simplex(four_region: so.SwarmGame) -> None:
     assert y1[2000:].max(-1).values.mean() > y1[:2000].max(-1).values.mean() + 0.1
 
 
-def test_time_to_go_can_be_crowded_towards_the_start(four_region: so.SwarmGame) -> None:
-    # density ~ tau ** (p - 1) on [0, tau_max]: E[tau / tau_max] = p / (p + 1)
-    for p in (1.0, 2.0, 3.0):
-        g = torch.Generator().manual_seed(1)
-        _, _, tau = sample_points(four_region, 40000, 2.0, g, tau_power=p, dtype=torch.float64)
-        assert tau.min() >= 0 and tau.max() <= 2.0
-        assert float((tau / 2.0).mean()) == pytest.approx(p / (p + 1), abs=0.01)
-    # the default draws exactly what it drew before the option existed
-    g1, g2 = torch.Generator().manual_seed(3), torch.Generator().manual_seed(3)
-    _, _, t1 = sample_points(four_region, 100, 1.5, g1, dtype=torch.float64)
-    _ = -torch.log(torch.rand((2, 100, 4), generator=g2, dtype=torch.float64).clamp_min(1e-12))
-    np.testing.assert_array_equal(t1.numpy(),
-                                  (torch.rand((100, 1), generator=g2, dtype=torch.float64)
-                                   * 1.5).numpy())
-
-
-def test_supervised_samples_can_be_weighted_towards_the_start(two_region: so.SwarmGame) -> None:
-    from pinn.train import data_indices
-
-    sup = supervision_from_points(closed_form_points(two_region, 2000, seed=2)).to(
-        torch.device("cpu"), torch.float64)
-    T = two_region.horizon
-    g = torch.Generator().manual_seed(0)
-    uniform = sup.tau[data_indices(sup, 20000, PINNConfig(), T, g), 0] / T
-    weighted = sup.tau[data_indices(sup, 20000, PINNConfig(data_tau_power=3.0), T, g), 0] / T
-    # weights (tau / T) ** 2 on uniform tau: E = 3/4 against 1/2
-    assert float(uniform.mean()) == pytest.approx(0.5, abs=0.02)
-    assert float(weighted.mean()) == pytest.approx(0.75, abs=0.02)
-    with pytest.raises(ValueError, match="data_tau_power"):
-        PINNConfig(data_tau_power=0.5)
-    with pytest.raises(ValueError, match="tau_power"):
-        PINNConfig(tau_power=float("nan"))
-
-
 def test_rollout_pool_follows_the_policy(two_region: so.SwarmGame) -> None:
     from pinn.train import _rollout_points
 
