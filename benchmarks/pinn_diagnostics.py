@@ -7,7 +7,17 @@ bang-bang entries along the certified trajectories, ``V_NN - V`` along them, how
 concentrated the loss is (mean without the worst ``--worst`` states) and the Nash
 gap of the closed-loop outcome on those worst states.
 
-    python benchmarks/pinn_diagnostics.py MODEL.pt EVAL.h5 [--worst 15]
+``--by-time`` adds, per grid time along the certified trajectories (of EVAL.h5
+or of any dataset, e.g. the training set: at most ``--max-states`` states), the
+share of states with a wrong bang-bang entry and the network's errors in the
+value and the own costate (reduced coordinates). ``--fd-states I,J,...``
+checks, at ``t = 0`` of those samples, whether the open-loop costate is the
+gradient of the open-loop value: central differences (``h = 1e-4``) of
+certified equilibrium payoffs give ``grad V_OL``, and the controls it implies
+are compared with the certified ones and the network's.
+
+    python benchmarks/pinn_diagnostics.py MODEL.pt EVAL.h5 [--worst 15] [--by-time]
+        [--max-states 300] [--fd-states 26,1,19]
 """
 
 from __future__ import annotations
@@ -29,6 +39,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("model")
     p.add_argument("dataset")
     p.add_argument("--worst", type=int, default=15)
+    p.add_argument("--by-time", action="store_true",
+                   help="errors and wrong controls per grid time (see the module docstring)")
+    p.add_argument("--max-states", type=int, default=300,
+                   help="states used by --by-time (the first certified ones)")
+    p.add_argument("--fd-states", default="",
+                   help="comma-separated sample indices for the grad V_OL check at t = 0")
+    p.add_argument("--skip-summary", action="store_true",
+                   help="only the --by-time / --fd-states parts")
     args = p.parse_args(argv)
     ds = load_dataset(args.dataset)
     game, model = ds.game, load_model(args.model)
@@ -40,6 +58,12 @@ def main(argv: list[str] | None = None) -> int:
     def diff(policy, dt=0.01):
         return np.asarray(so.simulate(game, policy, x1, x2, dt=dt).payoffs) - V
 
+    if args.by_time:
+        by_time(ds, model, args.max_states)
+    if args.fd_states:
+        fd_check(ds, model, [int(v) for v in args.fd_states.split(",")])
+    if args.skip_summary:
+        return 0
     print(f"{len(keep)} certified pure states")
     d = diff(model)
     print(f"both on the PINN, dt=0.01: mean(V̂-V) {d.mean(0).round(5)}; dt=0.0025: "
@@ -66,6 +90,57 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  state {keep[i]}: V̂-V {d[i].round(4)}, Nash gap of the outcome "
               f"{ev.nash_gap[k]:.4f}")
     return 0
+
+
+def by_time(ds, model, max_states: int) -> None:
+    keep = np.flatnonzero(ds.done & ds.certified)[:max_states]
+    red = lambda lam: lam[:, :-1] - lam[:, -1:]  # noqa: E731 (reduced coordinates)
+    print(f"by grid time, {keep.size} certified trajectories: share of states with a wrong "
+          f"control entry (player 1 / 2), |lam_NN - lam_OL| and |V_NN - V| (player 1, "
+          f"median and 90th percentile)")
+    for k in sorted({0, 1, 2, 5, 10, 20, 50, len(ds.t) - 11} & set(range(len(ds.t) - 1))):
+        t = ds.t[k]
+        x1, x2 = ds.x1[keep, k], ds.x2[keep, k]
+        u1, u2 = model.control(t, x1, x2)
+        w1 = np.any(u1 != ds.u1[keep, k], axis=1).mean()
+        w2 = np.any(u2 != ds.u2[keep, k], axis=1).mean()
+        g = model.value_and_grad(t, x1, x2)
+        e = np.abs(red(g["grad_x1"][:, 0]) - red(ds.lam1[keep, k]))
+        v = np.abs(g["value"][:, 0] - ds.payoffs[keep, 0])
+        print(f"  t = {t:5.3f}: wrong {w1:.3f} / {w2:.3f}; lam error {np.median(e):.4f} "
+              f"(p90 {np.quantile(e, 0.9):.4f}); V error {np.median(v):.4f} "
+              f"(p90 {np.quantile(v, 0.9):.4f})")
+
+
+def fd_check(ds, model, states: list[int], h: float = 1e-4) -> None:
+    game = ds.game
+    alg = game.algebra
+    M = game.n_vertices
+    print(f"t = 0: controls from grad V_OL (central differences, h = {h:g}) vs the certified "
+          f"open-loop controls and the PINN's")
+    for i in states:
+        x1, x2 = ds.x1_0[i], ds.x2_0[i]
+        grads = [np.zeros(M), np.zeros(M)]
+        ok = True
+        for j in range(M - 1):
+            d = np.zeros(M)
+            d[j], d[-1] = 1.0, -1.0
+            for p, (a, b) in enumerate((((x1 + h * d, x2), (x1 - h * d, x2)),
+                                        ((x1, x2 + h * d), (x1, x2 - h * d)))):
+                ra, rb = so.solve_open_loop(game, *a), so.solve_open_loop(game, *b)
+                ok &= bool(ra.certified and rb.certified)
+                grads[p][j] = (ra.payoffs[p] - rb.payoffs[p]) / (2 * h)
+        lam = (ds.lam1[i, 0], ds.lam2[i, 0])
+        xs = (x1, x2)
+        u_nn = model.control(0.0, x1[None], x2[None])
+        for p in (0, 1):
+            s_fd = alg.switching(xs[p][None], grads[p][None])[0]
+            s_ol = alg.switching(xs[p][None], (lam[p] - lam[p][-1])[None])[0]
+            u_ol = (ds.u1, ds.u2)[p][i, 0]
+            print(f"  state {i} player {p + 1}: u_OL {u_ol} u(grad V_OL) "
+                  f"{alg.bang_bang(s_fd)} u_PINN {u_nn[p][0]}; max |sigma(grad V_OL) - "
+                  f"sigma(lam_OL)| {np.max(np.abs(s_fd - s_ol)):.1e} (|sigma| up to "
+                  f"{np.max(np.abs(s_ol)):.3f}){'' if ok else ' [a perturbed solve uncertified]'}")
 
 
 if __name__ == "__main__":
