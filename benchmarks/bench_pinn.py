@@ -66,14 +66,23 @@ def ground_truth(game: so.SwarmGame, n: int, seed: int, truth: str | None, metho
     t0 = time.perf_counter()
     for i in tqdm(range(n), desc=f"ground truth ({method})", file=sys.stderr,
                   disable=not progress):
-        r = solve_open_loop(game, x1[i], x2[i], method=method)
-        if method == "solve_bvp" and not r.success:  # the paper's uncertified PMP solutions
-            ok[i] = bool(np.all(np.isfinite(r.payoffs)))
+        if method == "solve_bvp":
+            # the paper's comparison: the converged smoothed PMP solution as it stands
+            # (made exact by the hard-law sweep), no best responses, equilibrium or not
+            r = solve_open_loop(game, x1[i], x2[i], method="solve_bvp", certify=False,
+                                guesses=("gradient",))
+            ok[i] = bool(r.diagnostics.get("pmp_converged")) and bool(
+                np.all(np.isfinite(r.payoffs)))
         else:
+            r = solve_open_loop(game, x1[i], x2[i],
+                                method="solve_bvp" if method == "solve_bvp+cert" else method)
             ok[i] = bool(r.success)
         vals[i] = r.payoffs
-    info = {"source": f"solve_open_loop(method={method!r})", "n": n,
-            "certified" if method == "shooting" else "accepted": int(ok.sum()),
+    source = ("solve_open_loop(method='solve_bvp', certify=False)" if method == "solve_bvp"
+              else f"solve_open_loop(method={method!r})")
+    info = {"source": source, "n": n,
+            "accepted (converged PMP solutions)" if method == "solve_bvp" else "certified":
+            int(ok.sum()),
             "wall_time_s": time.perf_counter() - t0}
     return x1[ok], x2[ok], vals[ok], info
 
@@ -161,7 +170,12 @@ def main(argv: list[str] | None = None) -> int:
                    help="states whose Nash gap is computed (0: none)")
     p.add_argument("--truth", help="ground-truth dataset file (default: closed form or "
                    "solve_open_loop on the fly)")
-    p.add_argument("--truth-method", default="shooting", choices=("shooting", "solve_bvp"))
+    p.add_argument("--truth-method", default="shooting",
+                   choices=("shooting", "solve_bvp", "solve_bvp+cert"),
+                   help="without --truth: certified equilibria from the default method "
+                   "(shooting), the paper's uncertified solve_bvp PMP solutions (solve_bvp: "
+                   "the converged ones, whether equilibria or not), or solve_bvp candidates "
+                   "certified by best responses (solve_bvp+cert)")
     p.add_argument("--data", help="dataset for the supervised/hybrid loss")
     p.add_argument("--model", help="evaluate this saved model instead of training")
     p.add_argument("--save-model", help="write the trained model here")
