@@ -162,7 +162,7 @@ def multiple_shooting_candidate(
         try:
             w_new = np.asarray(rf(w, p)).ravel()
             stats = rf.stats()
-            res = float(np.max(np.abs(np.asarray(G(w_new, p))))) if w_new.size else np.inf
+            res = float(np.max(np.abs(np.asarray(G(w_new, p)))))
         except RuntimeError as exc:
             status, message = -1, f"CasADi rootfinder raised: {exc}"
             break
