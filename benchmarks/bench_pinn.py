@@ -118,7 +118,8 @@ def run_case(case: str, args: argparse.Namespace) -> dict[str, Any]:
             cfg = cfg.replace(device=args.device)
         if args.train_seed is not None:
             cfg = cfg.replace(seed=args.train_seed)
-        data = supervision_from_dataset(args.data, game) if args.data else None
+        data = (supervision_from_dataset(args.data.split(","), game) if args.data
+                else None)
         res = train(game, cfg, data=data, progress=progress)
         model = res.model()
         last = next(h for h in reversed(res.history) if h["phase"] != "lbfgs")
@@ -176,7 +177,8 @@ def main(argv: list[str] | None = None) -> int:
                    "(shooting), the paper's uncertified solve_bvp PMP solutions (solve_bvp: "
                    "the converged ones, whether equilibria or not), or solve_bvp candidates "
                    "certified by best responses (solve_bvp+cert)")
-    p.add_argument("--data", help="dataset for the supervised/hybrid loss")
+    p.add_argument("--data", help="dataset(s) for the supervised/hybrid loss "
+                   "(comma-separated paths are concatenated)")
     p.add_argument("--model", help="evaluate this saved model instead of training")
     p.add_argument("--save-model", help="write the trained model here")
     p.add_argument("--out", help="also write the JSON results to this file")

@@ -63,21 +63,41 @@ def supervision_from_points(points: dict[str, np.ndarray]) -> Supervision:
 
 
 def supervision_from_dataset(dataset: Any, game: Any | None = None) -> Supervision:
-    """Supervision from a ground-truth dataset (a path or a loaded ``GroundTruthDataset``).
+    """Supervision from ground-truth datasets (paths or loaded ``GroundTruthDataset`` objects).
+
+    ``dataset`` is one dataset or a list/tuple of them (e.g. several seeds of
+    the same game generated separately): their points are concatenated in the
+    order given. Every dataset must hold the same game (and ``game``, if given).
 
     Raises
     ------
     ValueError
-        If the dataset's game differs from ``game`` or it has no certified samples.
+        If a dataset's game differs from ``game`` or from the first dataset's,
+        or if none of them has certified samples.
     """
-    if isinstance(dataset, str | Path):
-        from swarmocp.dataset import load_dataset
+    items = list(dataset) if isinstance(dataset, list | tuple) else [dataset]
+    if not items:
+        raise ValueError("no dataset given")
+    parts: list[Supervision] = []
+    first_toml = None
+    for item in items:
+        label = str(item) if isinstance(item, str | Path) else "dataset"
+        if isinstance(item, str | Path):
+            from swarmocp.dataset import load_dataset
 
-        dataset = load_dataset(dataset)
-    if game is not None and dataset.game.to_toml() != game.to_toml():
-        raise ValueError(f"dataset game {dataset.game.name!r} does not match the training game "
-                         f"{game.name!r} (graph, horizon and alpha must be equal)")
-    sup = supervision_from_points(dataset.points)
+            item = load_dataset(item)
+        toml = item.game.to_toml()
+        if game is not None and toml != game.to_toml():
+            raise ValueError(f"{label}: dataset game {item.game.name!r} does not match the "
+                             f"training game {game.name!r} (graph, horizon and alpha must be "
+                             f"equal)")
+        if first_toml is not None and toml != first_toml:
+            raise ValueError(f"{label}: its game differs from the first dataset's (graph, "
+                             f"horizon and alpha must be equal)")
+        first_toml = toml
+        parts.append(supervision_from_points(item.points))
+    sup = parts[0] if len(parts) == 1 else Supervision(
+        *(torch.cat(cols, dim=0) for cols in zip(*parts, strict=True)))
     if len(sup) == 0:
         raise ValueError("dataset has no certified pure-equilibrium samples to supervise with")
     return sup

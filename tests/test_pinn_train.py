@@ -20,7 +20,7 @@ from pinn import (  # noqa: E402
     sample_points,
     train,
 )
-from pinn.data import Supervision, supervision_from_points  # noqa: E402
+from pinn.data import Supervision, supervision_from_dataset, supervision_from_points  # noqa: E402
 from pinn.train import LOG_COLUMNS, resolve_device  # noqa: E402
 
 TINY = dict(width=16, depth=2, batch_size=64, device="cpu", log_every=10)
@@ -123,6 +123,37 @@ def test_supervised_loss_fits_closed_form_data(two_region: so.SwarmGame) -> None
                 progress=False)
     first, last = res.history[0]["data_switching"], res.history[-1]["data_switching"]
     assert 0 < last < 0.5 * first
+
+
+def test_supervision_concatenates_datasets_of_one_game(tmp_path, two_region) -> None:
+    from swarmocp.dataset import generate_dataset
+
+    a, b, other = tmp_path / "a.h5", tmp_path / "b.h5", tmp_path / "four.h5"
+    generate_dataset(two_region, a, n=3, seed=0, workers=1, progress=False)
+    generate_dataset(two_region, b, n=2, seed=1, workers=1, progress=False)
+    sa, sb = supervision_from_dataset(a, two_region), supervision_from_dataset(str(b))
+    both = supervision_from_dataset([a, str(b)], two_region)
+    assert len(both) == len(sa) + len(sb) > len(sa) > 0
+    for col_both, col_a, col_b in zip(both, sa, sb, strict=True):
+        assert torch.equal(col_both, torch.cat([col_a, col_b]))
+    generate_dataset(so.get_case("four-region"), other, n=1, seed=0, workers=1, progress=False)
+    with pytest.raises(ValueError, match="four.h5.*does not match"):
+        supervision_from_dataset([a, other], two_region)
+    with pytest.raises(ValueError, match="four.h5.*differs from the first"):
+        supervision_from_dataset([a, other])
+    with pytest.raises(ValueError, match="no dataset"):
+        supervision_from_dataset([])
+    # the CLI takes --data more than once
+    from swarmocp.cli import main
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("steps = 5\nwidth = 8\ndepth = 1\nbatch_size = 16\ndata_batch = 4\n")
+    assert main(["train-pinn", "--case", "two-region", "--config", str(cfg), "--data", str(a),
+                 "--data", str(b), "--out", str(tmp_path / "m.pt"), "--device", "cpu",
+                 "--no-progress"]) == 0
+    assert main(["train-pinn", "--case", "two-region", "--config", str(cfg), "--data", str(a),
+                 "--data", str(other), "--out", str(tmp_path / "m2.pt"), "--no-progress"]) == 2
+    assert not (tmp_path / "m2.pt").exists()
 
 
 def closed_form_points(game: so.SwarmGame, n: int, seed: int) -> dict[str, np.ndarray]:

@@ -17,8 +17,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", default="quick", metavar="PRESET|FILE.toml",
                    help="preset (quick, paper) or a TOML file overriding a preset "
                    "(default: quick)")
-    p.add_argument("--data", metavar="DATASET.h5",
-                   help="ground-truth dataset for the supervised/hybrid loss terms")
+    p.add_argument("--data", metavar="DATASET.h5", action="append",
+                   help="ground-truth dataset for the supervised/hybrid loss terms "
+                   "(repeat to concatenate several datasets of the same game)")
     p.add_argument("--out", required=True, metavar="MODEL.pt", help="model file to write")
     p.add_argument("--device", default=None,
                    help="auto, cpu, cuda or cuda:N (default: the config's, auto)")
