@@ -137,9 +137,9 @@ def test_supervision_concatenates_datasets_of_one_game(tmp_path, two_region) -> 
     for col_both, col_a, col_b in zip(both, sa, sb, strict=True):
         assert torch.equal(col_both, torch.cat([col_a, col_b]))
     generate_dataset(so.get_case("four-region"), other, n=1, seed=0, workers=1, progress=False)
-    with pytest.raises(ValueError, match="four.h5.*does not match"):
+    with pytest.raises(ValueError, match=r"four\.h5.*does not match"):
         supervision_from_dataset([a, other], two_region)
-    with pytest.raises(ValueError, match="four.h5.*differs from the first"):
+    with pytest.raises(ValueError, match=r"four\.h5.*differs from the first"):
         supervision_from_dataset([a, other])
     with pytest.raises(ValueError, match="no dataset"):
         supervision_from_dataset([])
