@@ -14,10 +14,15 @@ value and the own costate (reduced coordinates). ``--fd-states I,J,...``
 checks, at ``t = 0`` of those samples, whether the open-loop costate is the
 gradient of the open-loop value: central differences (``h = 1e-4``) of
 certified equilibrium payoffs give ``grad V_OL``, and the controls it implies
-are compared with the certified ones and the network's.
+are compared with the certified ones and the network's. ``--multiplicity``
+solves every state again (:func:`swarmocp.solve_open_loop` returns all the
+distinct certified equilibria it finds) and splits the loss between states
+with one and with several equilibria; on the latter it also compares the
+closed-loop outcome with the *nearest* certified equilibrium, not only the
+selected one (the dataset's selection rule: largest ``J1 + J2``).
 
     python benchmarks/pinn_diagnostics.py MODEL.pt EVAL.h5 [--worst 15] [--by-time]
-        [--max-states 300] [--fd-states 26,1,19]
+        [--max-states 300] [--fd-states 26,1,19] [--multiplicity]
 """
 
 from __future__ import annotations
@@ -45,6 +50,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="states used by --by-time (the first certified ones)")
     p.add_argument("--fd-states", default="",
                    help="comma-separated sample indices for the grad V_OL check at t = 0")
+    p.add_argument("--multiplicity", action="store_true",
+                   help="split the loss by the number of certified equilibria (re-solves "
+                   "every state)")
     p.add_argument("--skip-summary", action="store_true",
                    help="only the --by-time / --fd-states parts")
     args = p.parse_args(argv)
@@ -62,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
         by_time(ds, model, args.max_states)
     if args.fd_states:
         fd_check(ds, model, [int(v) for v in args.fd_states.split(",")])
+    if args.multiplicity:
+        multiplicity(game, model, x1, x2, V, keep)
     if args.skip_summary:
         return 0
     print(f"{len(keep)} certified pure states")
@@ -90,6 +100,36 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  state {keep[i]}: V̂-V {d[i].round(4)}, Nash gap of the outcome "
               f"{ev.nash_gap[k]:.4f}")
     return 0
+
+
+def multiplicity(game, model, x1, x2, V, keep) -> None:
+    """Closed-loop loss on states with one vs several certified open-loop equilibria."""
+    d = evaluate_policy(game, model, x1, x2, dt=0.01, nash_gaps=False).payoffs - V
+    eqs = []
+    for a, b in zip(x1, x2, strict=True):
+        r = so.solve_open_loop(game, a, b)
+        eqs.append(np.asarray(r.diagnostics.get("equilibria_payoffs") or [r.payoffs], float))
+    n_eq = np.array([e.shape[0] for e in eqs])
+    multi = n_eq > 1
+    n = len(d)
+    print(f"states with several certified equilibria: {int(multi.sum())} of {n}")
+    for name, m in (("one equilibrium", ~multi), ("several", multi)):
+        if m.any():
+            print(f"  {name} ({int(m.sum())} states): mean(V̂-V) {d[m].mean(0).round(5)}, "
+                  f"share of the overall mean {(d[m].sum(0) / n).round(5)}")
+    if multi.any():
+        J = V + d  # closed-loop payoffs
+        near = np.array([e[np.argmin(np.max(np.abs(e - J[i]), axis=1))] for i, e in
+                         enumerate(eqs)])
+        dist = np.max(np.abs(near - J), axis=1)
+        other = multi & (np.max(np.abs(near - V), axis=1) > 1e-6)
+        print(f"  on those: closed loop within 5e-3 of some certified equilibrium on "
+              f"{int((multi & (dist <= 5e-3)).sum())}, nearest is not the selected one on "
+              f"{int(other.sum())}; mean V̂ - (nearest equilibrium) "
+              f"{(J - near)[multi].mean(0).round(5)}")
+        for i in np.flatnonzero(multi)[np.argsort(d[multi].sum(1))][:8]:
+            print(f"    state {keep[i]}: V̂-V {d[i].round(4)}, equilibria "
+                  f"{np.round(eqs[i], 4).tolist()}")
 
 
 def by_time(ds, model, max_states: int) -> None:
