@@ -1,6 +1,7 @@
 """Benchmark the PINN: train with a preset, play its closed-loop policy, compare with ground truth.
 
-Reports, per case, the paper's Table I columns (mean ``V̂_i - V_i``), the mean
+Reports, per case, the paper's Table I columns (mean ``V̂_i - V_i``, with its
+standard error over the evaluation states), the mean
 ``|V_NN(z0, 0) - V_i|`` (the paper's Fig. 2), the Nash gap of the closed-loop
 outcome (swarmocp's best response against the realized controls), the HJI
 residual on held-out points and the training wall time and steps.
@@ -12,6 +13,8 @@ a ground-truth dataset (``--truth FILE.h5``) or, without one,
 
     python benchmarks/bench_pinn.py --case two-region --config quick --json
     python benchmarks/bench_pinn.py --case four-region --n 150 --truth four.h5
+    python benchmarks/bench_pinn.py --case four-region --model M.pt --truth BIG.h5 --n 1500 \
+        --gap-states 0      # a saved model on a larger held-out set
 """
 
 from __future__ import annotations
@@ -142,6 +145,11 @@ def run_case(case: str, args: argparse.Namespace) -> dict[str, Any]:
         "dt": args.dt, "rollout": ev.method,
         "mean_truth": V.mean(0).tolist(), "mean_closed_loop": ev.payoffs.mean(0).tolist(),
         "mean_gap_closed_loop_minus_truth": diff.mean(0).tolist(),
+        # sampling error of that mean over the evaluation states (losses are concentrated
+        # on few states, so a 150-state mean is uncertain by about +-0.002 in four-region)
+        "stderr_gap_closed_loop_minus_truth": (diff.std(0, ddof=1) / np.sqrt(k)).tolist()
+        if k > 1 else [float("nan")] * 2,
+        "median_gap_closed_loop_minus_truth": np.median(diff, 0).tolist(),
         "min_gap_closed_loop_minus_truth": diff.min(0).tolist(),
         "mean_abs_value_error_t0": np.abs(v_nn - V).mean(0).tolist(),
         "heldout_residual": heldout_residual(model, game, 4096, args.seed + 99),
@@ -202,7 +210,9 @@ def main(argv: list[str] | None = None) -> int:
         g = r["mean_gap_closed_loop_minus_truth"]
         print(f"  mean V_i: truth {r['mean_truth'][0]:.4f} / {r['mean_truth'][1]:.4f}, "
               f"closed loop {r['mean_closed_loop'][0]:.4f} / {r['mean_closed_loop'][1]:.4f}")
-        print(f"  mean(V̂_i - V_i): {g[0]:+.5f} / {g[1]:+.5f}")
+        se = r["stderr_gap_closed_loop_minus_truth"]
+        print(f"  mean(V̂_i - V_i): {g[0]:+.5f} / {g[1]:+.5f} (standard error over the states "
+              f"{se[0]:.5f} / {se[1]:.5f})")
         e = r["mean_abs_value_error_t0"]
         print(f"  mean |V_NN(z0,0) - V_i|: {e[0]:.5f} / {e[1]:.5f}")
         h = r["heldout_residual"]
