@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.fd_states:
         fd_check(ds, model, [int(v) for v in args.fd_states.split(",")])
     if args.multiplicity:
-        multiplicity(game, model, x1, x2, V, keep)
+        multiplicity(game, x1, x2, V, diff(model), keep)
     if args.skip_summary:
         return 0
     print(f"{len(keep)} certified pure states")
@@ -102,9 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def multiplicity(game, model, x1, x2, V, keep) -> None:
-    """Closed-loop loss on states with one vs several certified open-loop equilibria."""
-    d = evaluate_policy(game, model, x1, x2, dt=0.01, nash_gaps=False).payoffs - V
+def multiplicity(game, x1, x2, V, d, keep) -> None:
+    """Closed-loop loss ``d = V̂ - V`` on states with one vs several certified equilibria."""
     eqs = []
     for a, b in zip(x1, x2, strict=True):
         r = so.solve_open_loop(game, a, b)

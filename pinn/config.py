@@ -226,8 +226,9 @@ def preset(name: str, game: Any = None) -> PINNConfig:
     # The costate term (used only with a dataset) weighs like the value term: it is what
     # makes the feedback controls match the certified ones (docs/pinn.md, "Hybrid runs").
     # Step counts are the measured runs of docs/pinn.md: ten regions meet the 0.01
-    # target with a dataset; four regions meet 0.005 in three of four runs with
-    # examples/pinn-four-region-hybrid.toml (128 x 4, switching loss, L-BFGS) and 2000
+    # target with a dataset; four regions come to about -0.0045 (the 0.005 target, not
+    # robustly: 3 of 5 seeds on 1500 held-out states) with
+    # examples/pinn-four-region-hybrid.toml (128 x 4, switching loss, L-BFGS) and 8000
     # trajectories.
     spread = dict(batch_size=512, boundary_fraction=0.3, rollout_every=100, rollout_fraction=0.4,
                   costate_weight=1.0)

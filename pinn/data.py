@@ -81,11 +81,11 @@ def supervision_from_dataset(dataset: Any, game: Any | None = None) -> Supervisi
     parts: list[Supervision] = []
     first_toml = None
     for item in items:
-        label = str(item) if isinstance(item, str | Path) else "dataset"
+        label = "dataset"
         if isinstance(item, str | Path):
             from swarmocp.dataset import load_dataset
 
-            item = load_dataset(item)
+            label, item = str(item), load_dataset(item)
         toml = item.game.to_toml()
         if game is not None and toml != game.to_toml():
             raise ValueError(f"{label}: dataset game {item.game.name!r} does not match the "
