@@ -163,3 +163,43 @@ def test_plain_h5py_reading(tmp_path):
     assert x1.shape == (ok.sum(), 101, 4)
     np.testing.assert_allclose(x1.sum(-1), 1.0, atol=1e-12)
     assert len(msgs) == 4
+
+
+def test_non_selected_equilibria_are_stored_and_resimulate(tmp_path):
+    """Format 2 keeps the other certified pure equilibria of a sample, exactly."""
+    game = so.get_case("four-region")
+    out = tmp_path / "alt.h5"
+    generate_dataset(game, out, n=12, seed=3, workers=1, progress=False)
+    ds = load_dataset(out)
+    assert ds.meta["format_version"] == 2
+    summary = ds.summary()
+    assert summary["alternatives"] == ds.n_alternatives
+    assert summary["samples_with_alternatives"] == len(set(ds.alternatives["sample"].tolist()))
+    alt = ds.alternatives
+    assert ds.n_alternatives >= 1  # samples 3, 8 and 9 of this seed have two equilibria
+    for j, i in enumerate(alt["sample"]):
+        assert j in ds.alternatives_of(int(i))
+        tr = so.simulate(game, ds.alternative_schedule(j), ds.x1_0[i], ds.x2_0[i])
+        np.testing.assert_allclose(tr.payoffs, alt["payoffs"][j], atol=1e-8)
+        np.testing.assert_allclose(alt["x1"][j, 0], ds.x1_0[i], atol=1e-14)
+        np.testing.assert_allclose(alt["x2"][j, -1], tr.x2[-1], atol=1e-12)
+        assert alt["nash_gap"][j] <= 1e-5
+        # a distinct equilibrium, and the selection rule (largest J1 + J2) picked the other
+        assert np.max(np.abs(alt["payoffs"][j] - ds.payoffs[i])) > 1e-6
+        assert alt["payoffs"][j].sum() <= ds.payoffs[i].sum() + 1e-10
+    assert ds.alternatives_of(0).size == 0 or 0 in alt["sample"]
+
+
+def test_version_1_files_load_without_alternatives_and_are_not_resumed(tmp_path):
+    game = so.get_case("four-region")
+    out = tmp_path / "v1.h5"
+    generate_dataset(game, out, n=12, seed=7, workers=1, progress=False)
+    with h5py.File(out, "a") as f:  # what swarmocp wrote before format 2
+        del f["alternatives"]
+        f.attrs["format_version"] = 1
+    before = _md5(out)
+    ds = load_dataset(out)
+    assert ds.n_alternatives == 0 and ds.certified.all()
+    with pytest.raises(ValueError, match="format version 1"):
+        generate_dataset(game, out, n=12, seed=7, workers=1, progress=False)
+    assert _md5(out) == before

@@ -65,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     fails = ", ".join(f"{k}: {v}" for k, v in summary["failed_by_status"].items()) or "none"
     print(f"{summary['out']}: {summary['n']} samples, {summary['certified']} certified, "
-          f"{summary['succeeded']} succeeded; failures: {fails}")
+          f"{summary['succeeded']} succeeded; failures: {fails}; "
+          f"{summary['samples_with_alternatives']} with more than one certified pure equilibrium")
     print(f"mean payoffs (certified): {summary['mean_payoffs'][0]:.4f}, "
           f"{summary['mean_payoffs'][1]:.4f}; median solve {summary['median_solve_s']:.4f} s; "
           f"wall {summary['wall_s']:.1f} s ({summary['samples_per_s']:.1f} samples/s)")

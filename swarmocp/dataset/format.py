@@ -25,11 +25,13 @@ from ..game import SwarmGame
 from ..policy import OpenLoopSchedule
 from ..result import Status
 
-__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "GroundTruthDataset", "load_dataset", "read_meta",
-           "write_dataset"]
+__all__ = ["ALTERNATIVE_FIELDS", "FORMAT_NAME", "FORMAT_VERSION", "GroundTruthDataset",
+           "load_dataset", "read_meta", "write_dataset"]
 
 FORMAT_NAME = "swarmocp-ground-truth"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Per-equilibrium fields of ``alternatives/`` (besides ``sample`` and the schedules).
+ALTERNATIVE_FIELDS = ("payoffs", "nash_gap", "x1", "x2", "lam1", "lam2", "u1", "u2")
 #: Per-sample fields that vary between runs (timings); excluded when comparing datasets.
 TIMING_FIELDS = ("solve_time_s",)
 
@@ -43,6 +45,13 @@ class GroundTruthDataset:
     ``u1, u2`` ``(n, G+1, E)`` (the piecewise-constant control sampled at the
     grid times, right-continuous). Rows not yet solved have ``done = False``;
     rows without a pure equilibrium hold NaN trajectories.
+
+    ``alternatives`` holds the other certified pure equilibria the solver
+    found for some samples (not selected; ``A`` rows in all): ``sample``
+    ``(A,)`` is the row each belongs to, then ``payoffs``, ``nash_gap``,
+    ``x1, x2, lam1, lam2, u1, u2`` shaped like the selected ones, and the
+    exact schedules (:meth:`alternative_schedule`). Files of format version 1
+    have none.
     """
 
     meta: dict[str, Any]
@@ -70,6 +79,7 @@ class GroundTruthDataset:
     schedule_u1: np.ndarray
     schedule_u2: np.ndarray
     points: dict[str, np.ndarray] = field(default_factory=dict)
+    alternatives: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def n(self) -> int:
@@ -93,6 +103,25 @@ class GroundTruthDataset:
                                 u1=self.schedule_u1[k[i]:k[i + 1]],
                                 u2=self.schedule_u2[k[i]:k[i + 1]])
 
+    @property
+    def n_alternatives(self) -> int:
+        """Number of stored non-selected certified pure equilibria (all samples)."""
+        s = self.alternatives.get("sample")
+        return 0 if s is None else int(s.size)
+
+    def alternatives_of(self, i: int) -> np.ndarray:
+        """Rows of :attr:`alternatives` that belong to sample ``i`` (possibly none)."""
+        s = self.alternatives.get("sample")
+        return np.zeros(0, np.int64) if s is None else np.flatnonzero(s == int(i))
+
+    def alternative_schedule(self, j: int) -> OpenLoopSchedule:
+        """The exact schedule of alternative equilibrium row ``j``."""
+        a = self.alternatives
+        o, k = a["schedule_offsets"], a["schedule_u_offsets"]
+        return OpenLoopSchedule(times=a["schedule_times"][o[j]:o[j + 1]],
+                                u1=a["schedule_u1"][k[j]:k[j + 1]],
+                                u2=a["schedule_u2"][k[j]:k[j + 1]])
+
     def differences(self, other: GroundTruthDataset, *,
                     ignore: tuple[str, ...] = TIMING_FIELDS) -> list[str]:
         """Names of the fields that differ from ``other`` (timings ignored by default).
@@ -103,16 +132,18 @@ class GroundTruthDataset:
         diffs = [k for k in ("game_toml", "sampler", "seed", "n", "grid_intervals", "options")
                  if self.meta.get(k) != other.meta.get(k)]
         for name in self.__dataclass_fields__:
-            if name in ("meta", "points") or name in ignore:
+            if name in ("meta", "points", "alternatives") or name in ignore:
                 continue
             a, b = getattr(self, name), getattr(other, name)
             if a.shape != b.shape or not np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
                 diffs.append(name)
-        for k in sorted(set(self.points) | set(other.points)):
-            a, b = self.points.get(k), other.points.get(k)
-            if a is None or b is None or a.shape != b.shape or not np.array_equal(
-                    a, b, equal_nan=a.dtype.kind == "f"):
-                diffs.append(f"points/{k}")
+        for group in ("points", "alternatives"):
+            mine, theirs = getattr(self, group), getattr(other, group)
+            for k in sorted(set(mine) | set(theirs)):
+                a, b = mine.get(k), theirs.get(k)
+                if a is None or b is None or a.shape != b.shape or not np.array_equal(
+                        a, b, equal_nan=a.dtype.kind == "f"):
+                    diffs.append(f"{group}/{k}")
         return diffs
 
     def summary(self) -> dict[str, Any]:
@@ -133,6 +164,9 @@ class GroundTruthDataset:
             "mean_payoffs": (self.payoffs[cert].mean(0).tolist() if cert.any()
                              else [float("nan")] * 2),
             "median_solve_s": float(np.median(times)) if times.size else float("nan"),
+            "alternatives": self.n_alternatives,
+            "samples_with_alternatives": int(np.unique(self.alternatives.get(
+                "sample", np.zeros(0, np.int64))).size),
         }
 
 
@@ -183,6 +217,15 @@ def write_dataset(path: str | Path, meta: dict[str, Any], arrays: dict[str, np.n
             sc = f.create_group("schedules")
             for k in ("offsets", "u_offsets", "times", "u1", "u2"):
                 sc.create_dataset(k, data=arrays[f"schedule_{k}"])
+            alt = f.create_group("alternatives")
+            for k in ("sample", *ALTERNATIVE_FIELDS, "schedule_offsets", "schedule_u_offsets",
+                      "schedule_times", "schedule_u1", "schedule_u2"):
+                v = arrays[f"alt_{k}"]
+                if v.ndim == 3 and v.shape[0]:
+                    alt.create_dataset(k, data=v, compression="gzip", compression_opts=1,
+                                       shuffle=True)
+                else:
+                    alt.create_dataset(k, data=v)
             pts = f.create_group("points")
             for k, v in _points_table(arrays).items():
                 pts.create_dataset(k, data=v, compression="gzip", compression_opts=1,
@@ -229,4 +272,18 @@ def load_dataset(path: str | Path) -> GroundTruthDataset:
         data.update({f"schedule_{k}": sc[k][()]
                      for k in ("offsets", "u_offsets", "times", "u1", "u2")})
         points = {k: v[()] for k, v in f["points"].items()}
-    return GroundTruthDataset(meta=meta, points=points, **data)
+        alternatives = ({k: v[()] for k, v in f["alternatives"].items()}
+                        if "alternatives" in f else _no_alternatives(data))
+    return GroundTruthDataset(meta=meta, points=points, alternatives=alternatives, **data)
+
+
+def _no_alternatives(data: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The empty ``alternatives`` group of a version-1 file."""
+    G1, M, E = data["x1"].shape[1], data["x1"].shape[2], data["u1"].shape[2]
+    out = {"sample": np.zeros(0, np.int64), "payoffs": np.zeros((0, 2)),
+           "nash_gap": np.zeros(0), "schedule_offsets": np.zeros(1, np.int64),
+           "schedule_u_offsets": np.zeros(1, np.int64), "schedule_times": np.zeros(0),
+           "schedule_u1": np.zeros((0, E)), "schedule_u2": np.zeros((0, E))}
+    for k, w in (("x1", M), ("x2", M), ("lam1", M), ("lam2", M), ("u1", E), ("u2", E)):
+        out[k] = np.zeros((0, G1, w))
+    return out

@@ -33,7 +33,14 @@ import numpy as np
 
 from ..game import SwarmGame
 from ..states import SAMPLERS, sample_states
-from .format import FORMAT_NAME, FORMAT_VERSION, load_dataset, read_meta, write_dataset
+from .format import (
+    ALTERNATIVE_FIELDS,
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    load_dataset,
+    read_meta,
+    write_dataset,
+)
 from .sample import solve_chunk
 
 __all__ = ["PARAMETER_KEYS", "generate_dataset", "journal_path"]
@@ -65,6 +72,9 @@ class _Store:
         }
         self.sched: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = [
             (np.zeros(0), np.zeros((0, E)), np.zeros((0, E))) for _ in range(n)]
+        # per sample: its non-selected certified pure equilibria, as a list of dicts
+        self.alts: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n)]
+        self.shape = (G1, M, E)
 
     def put(self, rec: dict[str, Any]) -> None:
         i = int(rec["index"])
@@ -74,6 +84,7 @@ class _Store:
         self.sched[i] = (np.asarray(rec["schedule_times"], float),
                          np.asarray(rec["schedule_u1"], float).reshape(-1, self.a["u1"].shape[2]),
                          np.asarray(rec["schedule_u2"], float).reshape(-1, self.a["u1"].shape[2]))
+        self.alts[i] = _split_alternatives(rec, self.shape)
         self.a["done"][i] = True
 
     def load_file(self, path: Path) -> None:
@@ -89,6 +100,13 @@ class _Store:
             sch = ds.schedule(int(i))
             if sch is not None:
                 self.sched[i] = (np.array(sch.times), np.array(sch.u1), np.array(sch.u2))
+        alt = ds.alternatives
+        for j, i in enumerate(alt["sample"]):
+            sch = ds.alternative_schedule(j)
+            self.alts[int(i)].append({
+                **{k: np.array(alt[k][j]) for k in ALTERNATIVE_FIELDS},
+                "times": np.array(sch.times), "su1": np.array(sch.u1),
+                "su2": np.array(sch.u2)})
 
     def arrays(self) -> dict[str, np.ndarray]:
         a = dict(self.a)
@@ -102,7 +120,47 @@ class _Store:
         for j, key in ((1, "schedule_u1"), (2, "schedule_u2")):
             rows = [s[j] for s in self.sched if s[j].size]
             a[key] = np.concatenate(rows) if rows else np.zeros((0, E))
+        flat = [(i, r) for i, rs in enumerate(self.alts) for r in rs]
+        G1, M, _ = self.shape
+        a["alt_sample"] = np.array([i for i, _ in flat], np.int64)
+        for k in ALTERNATIVE_FIELDS:
+            if k == "payoffs":
+                a["alt_payoffs"] = np.array([r[k] for _, r in flat], float).reshape(-1, 2)
+            elif k == "nash_gap":
+                a["alt_nash_gap"] = np.array([r[k] for _, r in flat], float).reshape(-1)
+            else:
+                w = E if k.startswith("u") else M
+                a[f"alt_{k}"] = np.array([r[k] for _, r in flat], float).reshape(-1, G1, w)
+        a["alt_schedule_offsets"] = np.concatenate(
+            [[0], np.cumsum([r["times"].size for _, r in flat])]).astype(np.int64)
+        a["alt_schedule_u_offsets"] = np.concatenate(
+            [[0], np.cumsum([r["su1"].shape[0] for _, r in flat])]).astype(np.int64)
+        a["alt_schedule_times"] = (np.concatenate([r["times"] for _, r in flat]) if flat
+                                   else np.zeros(0))
+        for key, name in (("alt_schedule_u1", "su1"), ("alt_schedule_u2", "su2")):
+            a[key] = (np.concatenate([r[name] for _, r in flat]) if flat
+                      else np.zeros((0, E)))
         return a
+
+
+def _split_alternatives(rec: dict[str, Any], shape: tuple[int, int, int]
+                        ) -> list[dict[str, np.ndarray]]:
+    """A worker record's stacked ``alt_*`` arrays as one dict per alternative equilibrium."""
+    if "alt_payoffs" not in rec:
+        return []
+    E = shape[2]
+    lens = np.asarray(rec["alt_schedule_len"], np.int64).reshape(-1)
+    times = np.asarray(rec["alt_schedule_times"], float).reshape(-1)
+    su1 = np.asarray(rec["alt_schedule_u1"], float).reshape(-1, E)
+    su2 = np.asarray(rec["alt_schedule_u2"], float).reshape(-1, E)
+    out, t0, u0 = [], 0, 0
+    for j, n_t in enumerate(lens):
+        n_u = int(n_t) - 1
+        item = {k: np.array(np.asarray(rec[f"alt_{k}"])[j]) for k in ALTERNATIVE_FIELDS}
+        item.update(times=times[t0:t0 + n_t], su1=su1[u0:u0 + n_u], su2=su2[u0:u0 + n_u])
+        out.append(item)
+        t0, u0 = t0 + int(n_t), u0 + n_u
+    return out
 
 
 # ---------------------------------------------------------------------- journal
@@ -250,7 +308,8 @@ def generate_dataset(
     -------
     dict
         The summary: ``n``, ``succeeded``, ``certified``, ``failed_by_status``,
-        ``mean_payoffs`` (certified samples), ``median_solve_s``, ``wall_s``,
+        ``mean_payoffs`` (certified samples), ``median_solve_s``, ``alternatives``
+        and ``samples_with_alternatives`` (stored non-selected equilibria), ``wall_s``,
         ``samples_per_s`` (samples solved in this run per second), ``resumed``
         (samples found already done), ``out``.
     """
@@ -288,6 +347,11 @@ def generate_dataset(
 
     if out.exists() and not overwrite:
         old = read_meta(out)  # raises a clear ValueError for foreign/corrupt files
+        if int(old.get("format_version", 1)) < FORMAT_VERSION:
+            raise ValueError(f"{str(out)!r} was written in dataset format version "
+                             f"{old.get('format_version', 1)} (this swarmocp writes version "
+                             f"{FORMAT_VERSION}, which also stores the non-selected "
+                             "equilibria) and cannot be resumed; use --overwrite to regenerate")
         changed = [k for k in PARAMETER_KEYS if _norm(old.get(k)) != _norm(meta[k])]
         if changed:
             raise ValueError(f"{str(out)!r} holds a dataset with different parameters "

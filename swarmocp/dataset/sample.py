@@ -50,6 +50,11 @@ def _empty_record(game: SwarmGame, n_grid: int) -> dict[str, Any]:
         "u1": np.full((n_grid, E), nan), "u2": np.full((n_grid, E), nan),
         "schedule_times": np.zeros(0), "schedule_u1": np.zeros((0, E)),
         "schedule_u2": np.zeros((0, E)),
+        "alt_payoffs": np.zeros((0, 2)), "alt_nash_gap": np.zeros(0),
+        "alt_schedule_len": np.zeros(0, np.int64), "alt_schedule_times": np.zeros(0),
+        "alt_schedule_u1": np.zeros((0, E)), "alt_schedule_u2": np.zeros((0, E)),
+        **{f"alt_{k}": np.zeros((0, n_grid, w)) for k, w in
+           (("x1", M), ("x2", M), ("lam1", M), ("lam2", M), ("u1", E), ("u2", E))},
     }
 
 
@@ -86,7 +91,47 @@ def solve_sample(game: SwarmGame, index: int, x1: np.ndarray, x2: np.ndarray,
             rec.update(status=int(Status.NOT_CERTIFIED), success=False, certified=False,
                        message=f"{STATUS_MESSAGES[Status.NOT_CERTIFIED]}: re-simulating the "
                                f"returned schedule changes the payoffs by {mismatch:.3g}")
+    if rec["certified"] and rec["equilibrium"] == "pure":
+        rec.update(_alternative_records(game, res, x1, x2, grid))
     return rec
+
+
+def _alternative_records(game: SwarmGame, res: Any, x1: np.ndarray, x2: np.ndarray,
+                         grid: np.ndarray) -> dict[str, np.ndarray]:
+    """The other certified *pure* equilibria the solver found (not selected), stacked.
+
+    Each is kept only if its schedule re-simulates to its payoffs within
+    :data:`RESIM_TOL`, like the selected one. Keys ``alt_*`` with a leading
+    axis of length A (possibly 0); the schedules are concatenated with their
+    lengths in ``alt_schedule_len`` (K+1 boundaries, K control rows each).
+    """
+    M, E, G1 = game.n_vertices, game.n_edges, grid.size
+    rows: list[dict[str, Any]] = []
+    for alt in getattr(res, "alternatives", []) or []:
+        if not (alt.certified and alt.equilibrium == "pure" and alt.schedule is not None):
+            continue
+        tr = _grid_trajectory(game, alt.schedule, x1, x2, grid)
+        payoffs = np.asarray(alt.payoffs, float)
+        if not float(np.max(np.abs(tr.pop("payoffs_resim") - payoffs))) <= RESIM_TOL:
+            continue
+        rows.append({**tr, "payoffs": payoffs, "nash_gap": float(alt.nash_gap),
+                     "times": np.asarray(alt.schedule.times, float),
+                     "su1": np.asarray(alt.schedule.u1, float),
+                     "su2": np.asarray(alt.schedule.u2, float)})
+    out: dict[str, np.ndarray] = {
+        "alt_payoffs": np.array([r["payoffs"] for r in rows]).reshape(-1, 2),
+        "alt_nash_gap": np.array([r["nash_gap"] for r in rows], float),
+        "alt_schedule_len": np.array([r["times"].size for r in rows], np.int64),
+        "alt_schedule_times": (np.concatenate([r["times"] for r in rows]) if rows
+                               else np.zeros(0)),
+        "alt_schedule_u1": (np.concatenate([r["su1"] for r in rows]) if rows
+                            else np.zeros((0, E))),
+        "alt_schedule_u2": (np.concatenate([r["su2"] for r in rows]) if rows
+                            else np.zeros((0, E))),
+    }
+    for k, width in (("x1", M), ("x2", M), ("lam1", M), ("lam2", M), ("u1", E), ("u2", E)):
+        out[f"alt_{k}"] = np.array([r[k] for r in rows], float).reshape(-1, G1, width)
+    return out
 
 
 def solve_chunk(game_toml: str, indices: list[int], x1: np.ndarray, x2: np.ndarray,
