@@ -67,6 +67,15 @@ class PINNConfig:
         x_s(e) (lam_t(e) - lam_s(e))`` of the network's own gradient against
         those of the dataset's costates: the quantity the bang-bang law reads,
         weighted by the mass on each edge's source (0 = off).
+    data_equilibria : {"selected", "nearest"}
+        Which equilibrium the data terms fit where a dataset holds several
+        certified equilibria of one sample (format version 2 stores the
+        non-selected ones): ``"selected"`` only the dataset's selected one (the
+        ground truth); ``"nearest"`` per point whichever of them the network
+        fits best at that step (a multiple-hypothesis loss: the network may
+        follow any one equilibrium consistently instead of blurring the
+        selection rule's jumps). Without alternatives in the data both are the
+        same loss.
     data_batch : int
         Supervised samples per step.
     resample_every : int
@@ -110,6 +119,7 @@ class PINNConfig:
     value_weight: float = 1.0
     costate_weight: float = 0.1
     switching_weight: float = 0.0
+    data_equilibria: str = "selected"
     data_batch: int = 256
     resample_every: int = 0
     resample_pool: int = 8192
@@ -160,6 +170,9 @@ class PINNConfig:
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v < 1:
                 raise ValueError(f"`{key}` must be in [0, 1); got {v!r}")
+        if self.data_equilibria not in ("selected", "nearest"):
+            raise ValueError(f"`data_equilibria` must be 'selected' or 'nearest'; got "
+                             f"{self.data_equilibria!r}")
         if self.terminal not in ("exact", "soft"):
             raise ValueError(f"`terminal` must be 'exact' or 'soft'; got {self.terminal!r}")
         if self.dtype not in ("float32", "float64"):

@@ -33,6 +33,11 @@ class Supervision(NamedTuple):
     lam1, lam2 : Tensor (N, M)
         Own costates ``grad_{x1} V_1`` and ``grad_{x2} V_2`` (any representative;
         compared in reduced coordinates; NaN where unknown).
+    alt_x1, alt_x2, alt_value, alt_lam1, alt_lam2 : Tensor (N, K, ...) or None
+        The same targets on up to ``K`` other certified equilibria of the same
+        sample at the same time (NaN where a point has fewer): what
+        ``data_equilibria = "nearest"`` chooses from. ``None`` (or ``K = 0``)
+        when the data has none.
     """
 
     x1: torch.Tensor
@@ -41,9 +46,28 @@ class Supervision(NamedTuple):
     value: torch.Tensor
     lam1: torch.Tensor
     lam2: torch.Tensor
+    alt_x1: torch.Tensor | None = None
+    alt_x2: torch.Tensor | None = None
+    alt_value: torch.Tensor | None = None
+    alt_lam1: torch.Tensor | None = None
+    alt_lam2: torch.Tensor | None = None
 
     def to(self, device: torch.device, dtype: torch.dtype) -> Supervision:
-        return Supervision(*(t.to(device=device, dtype=dtype) for t in self))
+        return Supervision(*(None if t is None else t.to(device=device, dtype=dtype)
+                             for t in self))
+
+    def take(self, idx: torch.Tensor) -> Supervision:
+        """The rows ``idx`` (alternatives included)."""
+        return Supervision(*(None if t is None else t[idx] for t in self))
+
+    def replace(self, **fields: torch.Tensor | None) -> Supervision:
+        """A copy with some fields replaced (``_replace`` cannot be used: ``len`` counts rows)."""
+        return Supervision(**{**self._asdict(), **fields})
+
+    @property
+    def n_alternatives(self) -> int:
+        """``K``: alternatives stored per point (0 without any)."""
+        return 0 if self.alt_x1 is None else int(self.alt_x1.shape[1])
 
     def __len__(self) -> int:
         return int(self.x1.shape[0])
@@ -62,12 +86,72 @@ def supervision_from_points(points: dict[str, np.ndarray]) -> Supervision:
                        lam1=f(points["lam1"]), lam2=f(points["lam2"]))
 
 
+def _with_alternatives(sup: Supervision, points: dict[str, np.ndarray],
+                       alternatives: dict[str, np.ndarray]) -> Supervision:
+    """Attach a dataset's non-selected equilibria to the points of the same sample and time.
+
+    The points table holds each certified pure sample's grid points in grid
+    order, so alternative ``j`` of sample ``s`` lines up row by row with the
+    points whose ``sample`` is ``s``.
+    """
+    n, M = len(sup), sup.x1.shape[1]
+    owner = np.asarray(alternatives.get("sample", np.zeros(0)), np.int64)
+    sample = np.asarray(points.get("sample", np.zeros(0)), np.int64)
+    slot = np.zeros(owner.size, np.int64)
+    for j in range(owner.size):
+        slot[j] = int(np.sum(owner[:j] == owner[j]))
+    K = int(slot.max()) + 1 if owner.size else 0
+    ax1, ax2 = np.full((n, K, M), np.nan), np.full((n, K, M), np.nan)
+    al1, al2 = np.full((n, K, M), np.nan), np.full((n, K, M), np.nan)
+    av = np.full((n, K, 2), np.nan)
+    for j, s in enumerate(owner):
+        rows = np.flatnonzero(sample == s)
+        if rows.size == 0:
+            continue
+        if rows.size != alternatives["x1"].shape[1]:
+            raise ValueError(f"alternative {j} of sample {s}: {alternatives['x1'].shape[1]} grid "
+                             f"points against {rows.size} in the points table")
+        k = slot[j]
+        ax1[rows, k], ax2[rows, k] = alternatives["x1"][j], alternatives["x2"][j]
+        al1[rows, k], al2[rows, k] = alternatives["lam1"][j], alternatives["lam2"][j]
+        av[rows, k] = alternatives["payoffs"][j]
+    f = lambda v: torch.as_tensor(v)  # noqa: E731
+    return sup.replace(alt_x1=f(ax1), alt_x2=f(ax2), alt_value=f(av), alt_lam1=f(al1),
+                       alt_lam2=f(al2))
+
+
+def _concat(parts: list[Supervision]) -> Supervision:
+    """Concatenate supervision sets, padding the alternatives to the largest ``K``."""
+    K = max(p.n_alternatives for p in parts)
+    cols = []
+    for name in Supervision._fields:
+        ts = [getattr(p, name) for p in parts]
+        if name.startswith("alt_") and K == 0:
+            cols.append(None)
+            continue
+        if name.startswith("alt_"):
+            ts = [_pad_alt(getattr(p, name), getattr(p, "x1" if name != "alt_value" else
+                                                                "value"), K) for p in parts]
+        cols.append(torch.cat(ts, dim=0))
+    return Supervision(*cols)
+
+
+def _pad_alt(t: torch.Tensor | None, like: torch.Tensor, K: int) -> torch.Tensor:
+    n, w = like.shape
+    out = torch.full((n, K, w), float("nan"), dtype=like.dtype)
+    if t is not None and t.shape[1]:
+        out[:, :t.shape[1]] = t
+    return out
+
+
 def supervision_from_dataset(dataset: Any, game: Any | None = None) -> Supervision:
     """Supervision from ground-truth datasets (paths or loaded ``GroundTruthDataset`` objects).
 
     ``dataset`` is one dataset or a list/tuple of them (e.g. several seeds of
     the same game generated separately): their points are concatenated in the
     order given. Every dataset must hold the same game (and ``game``, if given).
+    Non-selected certified equilibria stored in a dataset (format version 2)
+    come along as the ``alt_*`` targets of the points of their sample.
 
     Raises
     ------
@@ -95,9 +179,12 @@ def supervision_from_dataset(dataset: Any, game: Any | None = None) -> Supervisi
             raise ValueError(f"{label}: its game differs from the first dataset's (graph, "
                              f"horizon and alpha must be equal)")
         first_toml = toml
-        parts.append(supervision_from_points(item.points))
-    sup = parts[0] if len(parts) == 1 else Supervision(
-        *(torch.cat(cols, dim=0) for cols in zip(*parts, strict=True)))
+        part = supervision_from_points(item.points)
+        alts = getattr(item, "alternatives", None) or {}
+        if alts.get("sample") is not None and alts["sample"].size:
+            part = _with_alternatives(part, item.points, alts)
+        parts.append(part)
+    sup = parts[0] if len(parts) == 1 else _concat(parts)
     if len(sup) == 0:
         raise ValueError("dataset has no certified pure-equilibrium samples to supervise with")
     return sup

@@ -7,10 +7,13 @@ The loss at step ``k`` is
     w_r \\, \\overline{|r_{HJI}|^2} + w_g \\, \\overline{|V(z, 0) - g(z)|^2}
     + w_v \\, \\overline{|V - V^{data}|^2}
     + w_\\lambda \\, \\overline{|\\nabla V - \\lambda^{data}|^2}
+    + w_\\sigma \\, \\overline{|\\sigma(\\nabla V) - \\sigma(\\lambda^{data})|^2}
 
 on ``batch_size`` fresh collocation points (uniform on each simplex, time-to-go
 uniform on ``[0, tau_max(k)]``), the boundary term only for ``terminal="soft"``
-and the data terms only with a :class:`Supervision` set. Every schedule — the
+and the data terms only with a :class:`Supervision` set (with
+``data_equilibria = "nearest"`` each data point's three terms are those of the
+best-fitted of its sample's certified equilibria). Every schedule — the
 curriculum, the step size — is a pure function of the step number, so a run
 resumed from a checkpoint continues exactly as it would have.
 """
@@ -39,7 +42,8 @@ __all__ = ["TrainResult", "horizon_schedule", "lr_schedule", "resolve_device",
            "sample_points", "train"]
 
 LOG_COLUMNS = ("step", "phase", "lr", "tau_max", "loss", "residual_1", "residual_2",
-               "terminal", "data_value", "data_costate", "data_switching", "elapsed_s")
+               "terminal", "data_value", "data_costate", "data_switching", "data_nonselected",
+               "elapsed_s")
 
 
 def resolve_device(device: str | torch.device | None) -> torch.device:
@@ -149,8 +153,16 @@ def _loss_terms(net: ValueNetwork, game: Any, cfg: PINNConfig, x1: torch.Tensor,
     terms["data_value"] = zero
     terms["data_costate"] = zero
     terms["data_switching"] = zero
+    terms["data_nonselected"] = zero
+    if (data is not None and data_idx is not None and cfg.data_equilibria == "nearest"
+            and data.n_alternatives > 0):
+        d = data.take(data_idx)
+        parts = _nearest_data_loss(net, game, cfg, d)
+        terms.update({k: v for k, v in parts.items() if k != "loss"})
+        terms["loss"] = loss + parts["loss"]
+        return terms
     if data is not None and data_idx is not None:
-        d = Supervision(*(t[data_idx] for t in data))
+        d = data.take(data_idx)
         ev = net.evaluate(d.x1, d.x2, d.tau)
         terms["data_value"] = _masked_mse(ev.value, d.value)
         own = torch.stack([reduce_gradient(ev.lam1[:, 0]), reduce_gradient(ev.lam2[:, 1])], 1)
@@ -168,6 +180,62 @@ def _loss_terms(net: ValueNetwork, game: Any, cfg: PINNConfig, x1: torch.Tensor,
             loss = loss + cfg.switching_weight * terms["data_switching"]
     terms["loss"] = loss
     return terms
+
+
+def _row_mse(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Per-row mean squared error over the finite entries of ``b`` (rows with none: 0)."""
+    a, b = a.reshape(a.shape[0], -1), b.reshape(b.shape[0], -1)
+    mask = torch.isfinite(b)
+    sq = torch.where(mask, (a - torch.nan_to_num(b)) ** 2, torch.zeros_like(a))
+    return sq.sum(1) / mask.sum(1).clamp(min=1)
+
+
+def _point_data_loss(net: ValueNetwork, game: Any, cfg: PINNConfig, x1: torch.Tensor,
+                     x2: torch.Tensor, tau: torch.Tensor, value: torch.Tensor,
+                     lam1: torch.Tensor, lam2: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The weighted data loss of every point separately (value, costate, switching)."""
+    ev = net.evaluate(x1, x2, tau)
+    own = torch.stack([reduce_gradient(ev.lam1[:, 0]), reduce_gradient(ev.lam2[:, 1])], 1)
+    target = torch.stack([reduce_gradient(lam1), reduce_gradient(lam2)], 1)
+    out = {"data_value": _row_mse(ev.value, value), "data_costate": _row_mse(own, target)}
+    total = cfg.value_weight * out["data_value"] + cfg.costate_weight * out["data_costate"]
+    out["data_switching"] = torch.zeros_like(total)
+    if cfg.switching_weight > 0:
+        alg = torch_algebra(game, x1.device, x1.dtype)
+        s_nn = torch.cat([alg.switching(x1, ev.lam1[:, 0]), alg.switching(x2, ev.lam2[:, 1])], -1)
+        s_ol = torch.cat([alg.switching(x1, lam1), alg.switching(x2, lam2)], -1)
+        out["data_switching"] = _row_mse(s_nn, s_ol)
+        total = total + cfg.switching_weight * out["data_switching"]
+    out["loss"] = total
+    return out
+
+
+def _nearest_data_loss(net: ValueNetwork, game: Any, cfg: PINNConfig,
+                       d: Supervision) -> dict[str, torch.Tensor]:
+    """Multiple-hypothesis data loss: per point, the best-fitted of the sample's equilibria.
+
+    Each point's loss is the smallest, over the selected equilibrium and the
+    stored alternatives of the same sample at the same time, of the weighted
+    value + costate + switching error, both players together (one equilibrium
+    for both: choosing per player would license exactly the miscoordination
+    this is meant to avoid). The choice carries no gradient (a hard min).
+    """
+    best = _point_data_loss(net, game, cfg, d.x1, d.x2, d.tau, d.value, d.lam1, d.lam2)
+    chosen = torch.zeros_like(best["loss"])
+    for k in range(d.n_alternatives):
+        rows = torch.isfinite(d.alt_x1[:, k]).all(-1)
+        if not bool(rows.any()):
+            continue
+        alt = _point_data_loss(net, game, cfg, d.alt_x1[rows, k], d.alt_x2[rows, k], d.tau[rows],
+                               d.alt_value[rows, k], d.alt_lam1[rows, k], d.alt_lam2[rows, k])
+        better = alt["loss"] < best["loss"][rows]
+        idx = rows.nonzero().squeeze(1)[better]
+        for key in best:
+            best[key] = best[key].index_put((idx,), alt[key][better])
+        chosen = chosen.index_put((idx,), torch.ones_like(idx, dtype=chosen.dtype))
+    out = {k: v.mean() for k, v in best.items()}
+    out["data_nonselected"] = chosen.mean()
+    return out
 
 
 def _hard_points(net: ValueNetwork, game: Any, cfg: PINNConfig, tau_max: float,

@@ -219,3 +219,77 @@ def test_quick_preset_reaches_the_two_region_target(two_region: so.SwarmGame) ->
     gap = traj.payoffs - two_region_value(x1[:, 0], x2[:, 0])[:, None]
     assert np.all(np.abs(gap.mean(0)) <= 0.005)
     assert np.all(gap <= 1e-9)  # the team optimum cannot be beaten
+
+
+@pytest.fixture(scope="module")
+def four_region_alternatives(tmp_path_factory):
+    from swarmocp.dataset import generate_dataset, load_dataset
+
+    out = tmp_path_factory.mktemp("alt") / "four.h5"
+    generate_dataset(so.get_case("four-region"), out, n=12, seed=3, workers=1, grid_intervals=20,
+                     progress=False)
+    return load_dataset(out)
+
+
+def test_supervision_carries_the_non_selected_equilibria(four_region_alternatives) -> None:
+    ds = four_region_alternatives
+    sup = supervision_from_dataset(ds)
+    assert sup.n_alternatives >= 1 and sup.alt_x1.shape == (len(sup), sup.n_alternatives, 4)
+    sample = ds.points["sample"]
+    owners = set(ds.alternatives["sample"].tolist())
+    has = torch.isfinite(sup.alt_x1[:, 0, 0]).numpy()
+    np.testing.assert_array_equal(has, np.isin(sample, list(owners)))
+    for j, i in enumerate(ds.alternatives["sample"]):
+        rows = np.flatnonzero(sample == i)
+        k = int(np.sum(ds.alternatives["sample"][:j] == i))
+        np.testing.assert_allclose(sup.alt_x1[rows, k].numpy(), ds.alternatives["x1"][j])
+        np.testing.assert_allclose(sup.alt_value[rows, k].numpy(),
+                                   np.tile(ds.alternatives["payoffs"][j], (rows.size, 1)))
+        # same state at t = 0, another equilibrium's targets
+        np.testing.assert_allclose(sup.alt_x1[rows[0], k].numpy(), sup.x1[rows[0]].numpy())
+    # two datasets: concatenated and padded alike
+    both = supervision_from_dataset([ds, ds])
+    assert len(both) == 2 * len(sup) and both.n_alternatives == sup.n_alternatives
+    sub = sup.take(torch.arange(5))
+    assert len(sub) == 5 and sub.alt_lam2.shape[0] == 5
+
+
+def test_nearest_equilibrium_loss_is_the_pointwise_best_fit(four_region_alternatives) -> None:
+    from pinn.train import _loss_terms
+
+    game = four_region_alternatives.game
+    sup = supervision_from_dataset(four_region_alternatives).to(torch.device("cpu"),
+                                                                torch.float64)
+    net = ValueNetwork(game, width=16, depth=2).double()
+    torch.manual_seed(0)
+    g = torch.Generator().manual_seed(1)
+    x1, x2, tau = sample_points(game, 32, 1.0, g, dtype=torch.float64)
+    idx = torch.arange(len(sup))
+    common = dict(switching_weight=10.0, costate_weight=1.0, device="cpu")
+    sel = _loss_terms(net, game, PINNConfig(**common), x1, x2, tau, sup, idx)
+    near = _loss_terms(net, game, PINNConfig(data_equilibria="nearest", **common), x1, x2, tau,
+                       sup, idx)
+    assert 0 < float(near["data_nonselected"]) < 1
+    assert float(near["loss"].detach()) < float(sel["loss"].detach())
+    # the residual part is untouched; the data part is the mean of per-point minima
+    assert float(near["residual_1"].detach()) == float(sel["residual_1"].detach())
+    # without alternatives the two modes are the same loss
+    plain = sup.replace(alt_x1=None, alt_x2=None, alt_value=None, alt_lam1=None,
+                        alt_lam2=None)
+    near0 = _loss_terms(net, game, PINNConfig(data_equilibria="nearest", **common), x1, x2, tau,
+                        plain, idx)
+    assert float(near0["loss"].detach()) == pytest.approx(float(sel["loss"].detach()), rel=1e-12)
+    near["loss"].backward()  # differentiable through the chosen hypotheses
+    with pytest.raises(ValueError, match="data_equilibria"):
+        PINNConfig(data_equilibria="all")
+
+
+def test_nearest_equilibrium_training_runs_and_logs(four_region_alternatives, tmp_path) -> None:
+    game = four_region_alternatives.game
+    sup = supervision_from_dataset(four_region_alternatives)
+    cfg = PINNConfig(steps=40, data_equilibria="nearest", switching_weight=10.0, **TINY)
+    log = tmp_path / "log.csv"
+    res = train(game, cfg, data=sup, log_csv=log, progress=False)
+    rows = list(csv.DictReader(log.open()))
+    share = [float(r["data_nonselected"]) for r in rows]
+    assert res.steps == 40 and all(0 <= s <= 1 for s in share) and max(share) > 0
