@@ -15,6 +15,8 @@ a ground-truth dataset (``--truth FILE.h5``) or, without one,
     python benchmarks/bench_pinn.py --case four-region --n 150 --truth four.h5
     python benchmarks/bench_pinn.py --case four-region --model M.pt --truth BIG.h5 --n 1500 \
         --gap-states 0      # a saved model on a larger held-out set
+    python benchmarks/bench_pinn.py --case four-region --config FILE.toml --data TRAIN.h5 \
+        --train-seeds 0,1 --validation VAL.h5 --truth EVAL.h5   # best of two seeds
 """
 
 from __future__ import annotations
@@ -123,13 +125,27 @@ def run_case(case: str, args: argparse.Namespace) -> dict[str, Any]:
             cfg = cfg.replace(seed=args.train_seed)
         data = (supervision_from_dataset(args.data.split(","), game) if args.data
                 else None)
-        res = train(game, cfg, data=data, progress=progress)
-        model = res.model()
-        last = next(h for h in reversed(res.history) if h["phase"] != "lbfgs")
-        train_info = {"preset": args.config, "steps": res.steps, "wall_time_s": res.wall_time_s,
-                      "device": res.device, "final_loss": last["loss"],
-                      "lbfgs_steps": cfg.lbfgs_steps, "lbfgs_loss": res.lbfgs_loss,
-                      "config": cfg.to_dict()}
+        if args.train_seeds:
+            from pinn import train_best_of
+
+            if not args.validation:
+                raise SystemExit("--train-seeds needs --validation DATASET.h5")
+            sel = train_best_of(game, cfg, [int(v) for v in args.train_seeds.split(",")],
+                                validation=args.validation, n_validation=args.validation_n,
+                                data=data, dt=args.dt, progress=progress)
+            model = sel.model
+            train_info = {"preset": args.config, "steps": cfg.total_steps,
+                          # every seed's training and validation rollout, one after the other
+                          "wall_time_s": sel.wall_time_s, "selection": sel.to_dict(),
+                          "validation": args.validation, "config": cfg.to_dict()}
+        else:
+            res = train(game, cfg, data=data, progress=progress)
+            model = res.model()
+            last = next(h for h in reversed(res.history) if h["phase"] != "lbfgs")
+            train_info = {"preset": args.config, "steps": res.steps,
+                          "wall_time_s": res.wall_time_s, "device": res.device,
+                          "final_loss": last["loss"], "lbfgs_steps": cfg.lbfgs_steps,
+                          "lbfgs_loss": res.lbfgs_loss, "config": cfg.to_dict()}
         if args.save_model:
             model.save(args.save_model)
     k = x1.shape[0]
@@ -170,6 +186,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--config", default="quick", help="preset or TOML file (default quick)")
     p.add_argument("--steps", type=int, help="override the preset's Adam steps")
     p.add_argument("--train-seed", type=int, help="override the preset's training seed")
+    p.add_argument("--train-seeds", help="train once per seed (comma-separated) and keep the "
+                   "best on --validation (pinn.train_best_of)")
+    p.add_argument("--validation", help="certified validation dataset for --train-seeds "
+                   "(disjoint from --truth)")
+    p.add_argument("--validation-n", type=int, help="validation states (default all)")
     p.add_argument("--device", help="auto, cpu, cuda (default: the config's)")
     p.add_argument("--alpha", type=float, help="temperature (default: the case's)")
     p.add_argument("--n", type=int, help="evaluation states (default 1000 / 150)")

@@ -13,6 +13,7 @@ from .network import FunctionValue, ValueEval, ValueNetwork
 from .ops import TorchOps, torch_algebra
 from .policy import PINNModel, load_model
 from .residual import HJIResidual, hji_residual, nash_controls
+from .select import Selection, ValidationScore, train_best_of
 from .train import TrainResult, horizon_schedule, lr_schedule, sample_points, train
 
 __all__ = [
@@ -21,9 +22,11 @@ __all__ = [
     "HJIResidual",
     "PINNConfig",
     "PINNModel",
+    "Selection",
     "Supervision",
     "TorchOps",
     "TrainResult",
+    "ValidationScore",
     "ValueEval",
     "ValueNetwork",
     "hji_residual",
@@ -37,4 +40,5 @@ __all__ = [
     "supervision_from_dataset",
     "torch_algebra",
     "train",
+    "train_best_of",
 ]

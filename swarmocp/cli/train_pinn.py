@@ -25,6 +25,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="auto, cpu, cuda or cuda:N (default: the config's, auto)")
     p.add_argument("--steps", type=int, help="override the config's Adam steps")
     p.add_argument("--seed", type=int, help="override the config's seed")
+    p.add_argument("--seeds", metavar="S1,S2,...",
+                   help="train once per seed and keep the model whose closed loop does best "
+                   "on --validation (max over players of |mean(V̂ - V)|); the time is that "
+                   "of all the trainings")
+    p.add_argument("--validation", metavar="DATASET.h5",
+                   help="certified states of the same game for --seeds (keep them disjoint "
+                   "from the states you evaluate on)")
+    p.add_argument("--validation-n", type=int, metavar="N",
+                   help="use the first N certified validation states (default all)")
     p.add_argument("--checkpoint", metavar="FILE", help="checkpoint file (default: MODEL.ckpt)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
     p.add_argument("--log", metavar="FILE.csv", help="CSV log of every loss term")
@@ -33,10 +42,30 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _seeds(text: str) -> list[int]:
+    try:
+        seeds = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"--seeds must be comma-separated integers; got {text!r}") from None
+    if not seeds:
+        raise ValueError(f"--seeds must name at least one seed; got {text!r}")
+    return seeds
+
+
 def run(args: argparse.Namespace) -> int:
     require_torch("train-pinn", "pinn")
     from pinn import load_config, supervision_from_dataset, train
 
+    if args.seeds is not None:
+        if args.seed is not None:
+            raise ValueError("give --seed or --seeds, not both")
+        if args.validation is None:
+            raise ValueError("--seeds needs --validation DATASET.h5 to choose between the seeds")
+        if args.log is not None:
+            raise ValueError("--log records one training; it cannot be combined with --seeds")
+        seeds = _seeds(args.seeds)
+    elif args.validation is not None or args.validation_n is not None:
+        raise ValueError("--validation and --validation-n only apply with --seeds")
     game = game_from_args(args)
     config = load_config(args.config, game)
     changes = {k: getattr(args, k) for k in ("steps", "seed") if getattr(args, k) is not None}
@@ -46,8 +75,29 @@ def run(args: argparse.Namespace) -> int:
         config = config.replace(**changes)
     data = supervision_from_dataset(args.data, game) if args.data else None
     ckpt = args.checkpoint or (args.out + ".ckpt")
+    progress = False if args.no_progress else None
+    if args.seeds is not None:
+        from pinn.select import train_best_of
+
+        sel = train_best_of(game, config, seeds, validation=args.validation,
+                            n_validation=args.validation_n, data=data, checkpoint=ckpt,
+                            resume=args.resume, progress=progress)
+        sel.model.save(args.out)
+        summary = {"model": args.out, "game": game.name, "seed": sel.seed,
+                   "wall_time_s": sel.wall_time_s, "selection": sel.to_dict(),
+                   "config": sel.model.config.to_dict()}
+        if args.json:
+            print_json(summary)
+            return 0
+        for sc in sel.scores:
+            print(f"seed {sc.seed}: validation mean(V̂ - V) {sc.mean_gap[0]:+.4f} / "
+                  f"{sc.mean_gap[1]:+.4f} (+-{max(sc.stderr):.4f}), trained in "
+                  f"{sc.train_time_s:.1f} s")
+        print(f"kept seed {sel.seed} ({sel.wall_time_s:.1f} s in all); model written to "
+              f"{args.out}")
+        return 0
     result = train(game, config, data=data, checkpoint=ckpt, resume=args.resume,
-                   log_csv=args.log, progress=False if args.no_progress else None)
+                   log_csv=args.log, progress=progress)
     model = result.model()
     model.save(args.out)
     last = next((h for h in reversed(result.history) if h.get("phase") != "lbfgs"), {})

@@ -1,0 +1,176 @@
+"""Train several seeds and keep the one whose closed loop does best on validation states.
+
+Four-region trainings that differ only in their seed end 0.001-0.004 apart in
+closed-loop payoff (docs/pinn.md), more than any loss weight moved the mean.
+:func:`train_best_of` trains each seed, plays each policy from the certified
+states of a *validation* dataset (``swarmocp dataset``, disjoint from the
+states the result will be judged on) and keeps the seed with the smallest
+``max_i |mean(V̂_i - V_i)|``. The time is that of all the trainings.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .config import PINNConfig
+from .data import Supervision
+from .train import TrainResult, train
+
+__all__ = [
+    "Selection",
+    "ValidationScore",
+    "train_best_of",
+    "validation_score",
+    "validation_states",
+]
+
+
+@dataclass(frozen=True)
+class ValidationScore:
+    """One seed's closed loop on the validation states.
+
+    Attributes
+    ----------
+    seed : int
+    mean_gap, stderr : ndarray, shape (2,)
+        ``mean(V̂_i - V_i)`` per player and its standard error over the states.
+    score : float
+        ``max_i |mean_gap_i|`` (smaller is better).
+    train_time_s : float
+    """
+
+    seed: int
+    mean_gap: np.ndarray
+    stderr: np.ndarray
+    score: float
+    train_time_s: float
+
+
+@dataclass(frozen=True)
+class Selection:
+    """What :func:`train_best_of` returns: the chosen model and every seed's score.
+
+    ``result`` is the chosen seed's :class:`TrainResult` (``None`` if that seed
+    was finished in an earlier, interrupted selection and loaded from its file).
+    """
+
+    model: Any
+    result: TrainResult | None
+    seed: int
+    scores: tuple[ValidationScore, ...]
+    wall_time_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"seed": self.seed, "wall_time_s": self.wall_time_s,
+                "scores": [{"seed": s.seed, "mean_gap": s.mean_gap.tolist(),
+                            "stderr": s.stderr.tolist(), "score": s.score,
+                            "train_time_s": s.train_time_s} for s in self.scores]}
+
+
+def validation_states(dataset: Any, game: Any, n: int | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Initial states and certified values ``(x1, x2, V)`` of a dataset (path or loaded).
+
+    Raises
+    ------
+    ValueError
+        If the dataset holds another game, has no certified sample, or ``n < 1``.
+    """
+    label = "validation dataset"
+    if isinstance(dataset, str | Path):
+        from swarmocp.dataset import load_dataset
+
+        label, dataset = f"validation dataset {str(dataset)!r}", load_dataset(dataset)
+    if dataset.game.to_toml() != game.to_toml():
+        raise ValueError(f"{label} holds game {dataset.game.name!r}, not the training game "
+                         f"{game.name!r} (graph, horizon and alpha must be equal)")
+    if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+        raise ValueError(f"`n` (validation states) must be a positive integer; got {n!r}")
+    keep = np.flatnonzero(dataset.done & dataset.certified)[:n]
+    if keep.size == 0:
+        raise ValueError(f"{label} has no certified samples")
+    return dataset.x1_0[keep], dataset.x2_0[keep], dataset.payoffs[keep]
+
+
+def validation_score(model: Any, game: Any, x1: np.ndarray, x2: np.ndarray, V: np.ndarray, *,
+                     dt: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """``mean(V̂ - V)`` per player of ``model``'s closed loop and its standard error."""
+    from swarmocp.evaluate import evaluate_policy
+
+    ev = evaluate_policy(game, model, x1, x2, dt=dt, nash_gaps=False)
+    diff = ev.payoffs - V
+    k = diff.shape[0]
+    se = diff.std(0, ddof=1) / np.sqrt(k) if k > 1 else np.full(2, np.nan)
+    return diff.mean(0), se
+
+
+def train_best_of(game: Any, config: PINNConfig, seeds: Sequence[int], *,
+                  validation: Any, n_validation: int | None = None,
+                  data: Supervision | None = None, dt: float = 0.01,
+                  checkpoint: str | Path | None = None, resume: bool = False,
+                  progress: bool | None = None) -> Selection:
+    """Train ``config`` once per seed and keep the best closed loop on ``validation``.
+
+    Parameters
+    ----------
+    game, config, data
+        As for :func:`pinn.train`; ``config.seed`` is replaced by each seed.
+    seeds : sequence of int
+        Distinct non-negative training seeds (at least one).
+    validation : path or GroundTruthDataset
+        Certified states of the same game; use states disjoint from those
+        the chosen model will be evaluated on.
+    n_validation : int, optional
+        Use only the first ``n_validation`` certified states.
+    dt : float
+        Closed-loop simulator step.
+    checkpoint : path, optional
+        Base name of the per-seed files: ``BASE.seedS`` (training checkpoint)
+        and ``BASE.seedS.pt`` (the finished seed's model). With ``resume``,
+        finished seeds are loaded from their model files and an interrupted
+        one continues from its checkpoint.
+    """
+    seeds = list(seeds)
+    if not seeds or any(isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0
+                        for s in seeds) or len(set(seeds)) != len(seeds):
+        raise ValueError(f"`seeds` must be distinct non-negative integers (at least one); got "
+                         f"{seeds!r}")
+    x1, x2, V = validation_states(validation, game, n_validation)
+    t0 = time.perf_counter()
+    best: tuple[float, Any, TrainResult | None, int] | None = None
+    scores = []
+    for s in seeds:
+        cfg = config.replace(seed=int(s))
+        ckpt = done = None
+        if checkpoint is not None:
+            ckpt, done = Path(f"{checkpoint}.seed{int(s)}"), Path(f"{checkpoint}.seed{int(s)}.pt")
+        res: TrainResult | None = None
+        if resume and done is not None and done.exists():
+            from .policy import load_model
+
+            model = load_model(done)
+            if model.config.to_json() != cfg.to_json() or model.game.to_toml() != game.to_toml():
+                raise ValueError(f"{str(done)!r} belongs to another game or config")
+            train_time = float("nan")
+        else:
+            res = train(game, cfg, data=data, checkpoint=ckpt,
+                        resume=bool(resume and ckpt is not None and ckpt.exists()),
+                        progress=progress)
+            model, train_time = res.model(), res.wall_time_s
+            if done is not None:
+                model.save(done)
+        mean, se = validation_score(model, game, x1, x2, V, dt=dt)
+        score = float(np.max(np.abs(mean)))
+        scores.append(ValidationScore(seed=int(s), mean_gap=mean, stderr=se, score=score,
+                                      train_time_s=train_time))
+        if best is None or score < best[0]:
+            best = (score, model, res, int(s))
+    assert best is not None
+    return Selection(model=best[1], result=best[2], seed=best[3], scores=tuple(scores),
+                     wall_time_s=time.perf_counter() - t0)
