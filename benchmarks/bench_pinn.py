@@ -137,6 +137,7 @@ def run_case(case: str, args: argparse.Namespace) -> dict[str, Any]:
             train_info = {"preset": args.config, "steps": cfg.total_steps,
                           # every seed's training and validation rollout, one after the other
                           "wall_time_s": sel.wall_time_s, "selection": sel.to_dict(),
+                          "device": sel.result.device if sel.result is not None else cfg.device,
                           "validation": args.validation, "config": cfg.to_dict()}
         else:
             res = train(game, cfg, data=data, progress=progress)
@@ -228,6 +229,11 @@ def main(argv: list[str] | None = None) -> int:
         if "steps" in tr:
             print(f"  training: {tr['steps']} steps in {tr['wall_time_s']:.1f} s on "
                   f"{tr['device']}")
+        for sc in tr.get("selection", {}).get("scores", []):
+            print(f"    seed {sc['seed']}: validation mean(V̂_i - V_i) {sc['mean_gap'][0]:+.5f} / "
+                  f"{sc['mean_gap'][1]:+.5f}, trained in {sc['train_time_s']:.1f} s")
+        if "selection" in tr:
+            print(f"    kept seed {tr['selection']['seed']} (time above: all seeds)")
         g = r["mean_gap_closed_loop_minus_truth"]
         print(f"  mean V_i: truth {r['mean_truth'][0]:.4f} / {r['mean_truth'][1]:.4f}, "
               f"closed loop {r['mean_closed_loop'][0]:.4f} / {r['mean_closed_loop'][1]:.4f}")
