@@ -97,17 +97,22 @@ def _with_alternatives(sup: Supervision, points: dict[str, np.ndarray],
     n, M = len(sup), sup.x1.shape[1]
     owner = np.asarray(alternatives.get("sample", np.zeros(0)), np.int64)
     sample = np.asarray(points.get("sample", np.zeros(0)), np.int64)
-    slot = np.zeros(owner.size, np.int64)
-    for j in range(owner.size):
-        slot[j] = int(np.sum(owner[:j] == owner[j]))
+    slot = np.zeros(owner.size, np.int64)  # k-th alternative of its sample
+    seen: dict[int, int] = {}
+    for j, s in enumerate(owner.tolist()):
+        slot[j] = seen.get(s, 0)
+        seen[s] = slot[j] + 1
     K = int(slot.max()) + 1 if owner.size else 0
+    # each certified sample's grid points are one contiguous block of the points table
+    first, start, count = np.unique(sample, return_index=True, return_counts=True)
     ax1, ax2 = np.full((n, K, M), np.nan), np.full((n, K, M), np.nan)
     al1, al2 = np.full((n, K, M), np.nan), np.full((n, K, M), np.nan)
     av = np.full((n, K, 2), np.nan)
     for j, s in enumerate(owner):
-        rows = np.flatnonzero(sample == s)
-        if rows.size == 0:
+        pos = int(np.searchsorted(first, s))
+        if pos == first.size or first[pos] != s:
             continue
+        rows = np.arange(start[pos], start[pos] + count[pos])
         if rows.size != alternatives["x1"].shape[1]:
             raise ValueError(f"alternative {j} of sample {s}: {alternatives['x1'].shape[1]} grid "
                              f"points against {rows.size} in the points table")
