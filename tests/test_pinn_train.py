@@ -260,8 +260,8 @@ def test_nearest_equilibrium_loss_is_the_pointwise_best_fit(four_region_alternat
     game = four_region_alternatives.game
     sup = supervision_from_dataset(four_region_alternatives).to(torch.device("cpu"),
                                                                 torch.float64)
+    torch.manual_seed(0)  # the network's initial weights
     net = ValueNetwork(game, width=16, depth=2).double()
-    torch.manual_seed(0)
     g = torch.Generator().manual_seed(1)
     x1, x2, tau = sample_points(game, 32, 1.0, g, dtype=torch.float64)
     idx = torch.arange(len(sup))
@@ -273,6 +273,23 @@ def test_nearest_equilibrium_loss_is_the_pointwise_best_fit(four_region_alternat
     assert float(near["loss"].detach()) < float(sel["loss"].detach())
     # the residual part is untouched; the data part is the mean of per-point minima
     assert float(near["residual_1"].detach()) == float(sel["residual_1"].detach())
+    from pinn.train import _point_data_loss
+
+    cfg = PINNConfig(**common)
+    own = _point_data_loss(net, game, cfg, sup.x1, sup.x2, sup.tau, sup.value, sup.lam1,
+                           sup.lam2)["loss"].detach()
+    per_point = own.clone()
+    has = torch.isfinite(sup.alt_x1[:, 0]).all(-1)
+    for i in has.nonzero()[:, 0]:
+        one = _point_data_loss(net, game, cfg, sup.alt_x1[i:i + 1, 0], sup.alt_x2[i:i + 1, 0],
+                               sup.tau[i:i + 1], sup.alt_value[i:i + 1, 0],
+                               sup.alt_lam1[i:i + 1, 0], sup.alt_lam2[i:i + 1, 0])
+        per_point[i] = min(float(own[i]), float(one["loss"].detach()[0]))
+    residual_part = float(sel["loss"].detach()) - float(own.mean())
+    assert float(near["loss"].detach()) == pytest.approx(residual_part
+                                                         + float(per_point.mean()), rel=1e-10)
+    assert float(near["data_nonselected"]) == pytest.approx(
+        float((per_point < own).double().mean()), abs=1e-12)
     # without alternatives the two modes are the same loss
     plain = sup.replace(alt_x1=None, alt_x2=None, alt_value=None, alt_lam1=None,
                         alt_lam2=None)
