@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from swarmocp import get_case, sample_states, simulate, solve_open_loop
-from swarmocp.bestresponse import clear_memo
+from swarmocp.groundtruth._bestresponse import clear_memo
 
 VARIANTS = {
     "shooting": {"method": "shooting"},  # the defaults: 40 screened restarts where needed

@@ -63,7 +63,7 @@ def ground_truth(game: so.SwarmGame, n: int, seed: int, truth: str | None, metho
     from tqdm.auto import tqdm
 
     solve_open_loop = getattr(so, "solve_open_loop", None) or importlib.import_module(
-        "swarmocp.solve").solve_open_loop
+        "swarmocp.groundtruth").solve_open_loop
 
     x1, x2 = so.sample_states(game.n_vertices, n, seed=seed)
     vals = np.full((n, 2), np.nan)

@@ -4,7 +4,7 @@ Train with :func:`train` (settings in :class:`PINNConfig`, presets via
 :func:`preset`), load a saved model with :func:`load_model` and use it as a
 swarmocp policy (``model.control(t, x1, x2)``). The HJI residual
 (:func:`hji_residual`) is built from the game's single
-:class:`swarmocp.model.GameAlgebra` over :class:`TorchOps`. See ``docs/pinn.md``.
+:class:`swarmocp.algebra.GameAlgebra` over :class:`TorchOps`. See ``docs/pinn.md``.
 """
 
 from .config import PRESETS, PINNConfig, load_config, preset

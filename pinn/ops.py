@@ -1,7 +1,7 @@
-"""Torch backend for :class:`swarmocp.model.GameAlgebra`.
+"""Torch backend for :class:`swarmocp.algebra.GameAlgebra`.
 
 The HJI residual never writes a formula of its own: it instantiates the
-game's single :class:`~swarmocp.model.GameAlgebra` with these primitives, so
+game's single :class:`~swarmocp.algebra.GameAlgebra` with these primitives, so
 dynamics, switching functions, Hamiltonians, the bang-bang law and the
 Boltzmann payoffs are the very ones the CasADi and numpy layers use.
 """
@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from swarmocp.model import GameAlgebra
+from swarmocp.algebra import GameAlgebra
 
 __all__ = ["TorchOps", "torch_algebra"]
 
@@ -61,5 +61,5 @@ def _cached(game: Any, device: str, dtype: torch.dtype) -> GameAlgebra:
 
 def torch_algebra(game: Any, device: torch.device | str = "cpu",
                   dtype: torch.dtype = torch.float32) -> GameAlgebra:
-    """The game's :class:`~swarmocp.model.GameAlgebra` over torch (cached per game/device/dtype)."""
+    """The game's :class:`~swarmocp.algebra.GameAlgebra` over torch (cached per device, dtype)."""
     return _cached(game, str(torch.device(device)), dtype)

@@ -9,7 +9,7 @@ With time-to-go ``tau = T - t`` the feedback Nash values satisfy
     \\qquad u_j^* = \\text{bang\\_bang}(\\sigma(x_j, \\nabla_{x_j} V_j)),
 
 where ``H(x, lam, u) = sum_e u_e sigma_e(x, lam)``. Every formula comes from
-the game's :class:`~swarmocp.model.GameAlgebra` over torch; nothing here is
+the game's :class:`~swarmocp.algebra.GameAlgebra` over torch; nothing here is
 specific to a case. For the player's own term the bang-bang control makes
 ``H`` equal to ``sum_e max(u_min sigma_e, u_max sigma_e)``, continuous in
 ``lam``; the controls are detached (they are piecewise constant, so this is

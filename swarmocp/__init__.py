@@ -8,15 +8,21 @@ its CasADi symbolic layer (:func:`symbolic`), policies and exact simulation
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .bestresponse import BestResponse, NashGap, best_response, nash_gap
+from .algebra import GameAlgebra, NumpyOps
 from .cases import CASES, get_case, load_game
 from .game import SwarmGame
 from .graph import Graph
-from .model import GameAlgebra, NumpyOps
+from .groundtruth import (
+    BestResponse,
+    NashGap,
+    OpenLoopResult,
+    Status,
+    best_response,
+    nash_gap,
+    solve_open_loop,
+)
 from .policy import CombinedPolicy, FeedbackPolicy, OpenLoopSchedule, Policy
-from .result import OpenLoopResult, Status
 from .simulate import Trajectory, costates, propagate, simulate
-from .solve import solve_open_loop
 from .states import sample_states, validate_density
 from .symbolic import SymbolicModel, symbolic
 

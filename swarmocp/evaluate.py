@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from ._pwc import compress, merge_times, resample
 from .game import SwarmGame
 from .policy import OpenLoopSchedule, Policy
 from .simulate import DEFAULT_DT, Trajectory, simulate
-from .sweep import compress, merge_times, resample
 
 __all__ = ["PolicyEvaluation", "evaluate_policy"]
 
@@ -76,7 +76,7 @@ def evaluate_policy(game: SwarmGame, policy: Policy, x1_0: np.ndarray, x2_0: np.
     progress : bool, optional
         Progress bar over the Nash gaps (default: when stderr is a terminal).
     """
-    from .bestresponse import nash_gap
+    from .groundtruth import nash_gap
 
     x1 = np.atleast_2d(game.validate_state(x1_0, "x1_0"))
     x2 = np.atleast_2d(game.validate_state(x2_0, "x2_0"))

@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from .algebra import GameAlgebra, NumpyOps
 from .graph import Graph
-from .model import GameAlgebra, NumpyOps
 from .states import validate_density
 
 __all__ = ["SwarmGame"]

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._pwc import expm_batch as expm
 from .game import SwarmGame
 from .policy import OpenLoopSchedule, Policy
-from .sweep import expm_batch as expm
 
 __all__ = ["DEFAULT_DT", "Trajectory", "costates", "propagate", "simulate"]
 

@@ -1,6 +1,6 @@
 """CasADi symbolic layer: the game's named ``casadi.Function`` objects, built once per game.
 
-The expressions come from :class:`swarmocp.model.GameAlgebra` over CasADi SX
+The expressions come from :class:`swarmocp.algebra.GameAlgebra` over CasADi SX
 (no formula of its own here), following casadi's
 ``vdp_indirect_multiple_shooting.py`` layout: Hamiltonian -> costate
 equations -> control law. Functions take and return column vectors.
@@ -38,8 +38,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .algebra import GameAlgebra
 from .game import SwarmGame
-from .model import GameAlgebra
 
 __all__ = ["CasadiOps", "SymbolicModel", "symbolic"]
 

@@ -19,11 +19,11 @@ from swarmocp import (
     simulate,
     solve_open_loop,
 )
-from swarmocp.bestresponse import _OBJ_MEMO, clear_memo
 from swarmocp.cli import main
-from swarmocp.equilibrium import solve_bimatrix
-from swarmocp.solve import restart_guesses
-from swarmocp.sweep import _MEMO, extremal_control
+from swarmocp.groundtruth import restart_guesses
+from swarmocp.groundtruth._bestresponse import _OBJ_MEMO, clear_memo
+from swarmocp.groundtruth._equilibrium import solve_bimatrix
+from swarmocp.groundtruth._sweep import _MEMO, extremal_control
 
 
 def closed_form(game: SwarmGame, a: float, b: float) -> float:
@@ -260,8 +260,8 @@ def test_solver_is_deterministic_and_result_pickles():
 
 def test_memoized_sweeps_do_not_change_results():
     """The exact-result memo (sweep, response objective) is invisible: cold == hot, bitwise."""
-    import swarmocp.bestresponse as br_mod
-    import swarmocp.sweep as sweep_mod
+    import swarmocp.groundtruth._bestresponse as br_mod
+    import swarmocp.groundtruth._sweep as sweep_mod
 
     game = get_case("ten-region")
     x1, x2 = sample_states(10, 1, seed=3)
@@ -283,7 +283,7 @@ def test_memoized_sweeps_do_not_change_results():
 
 @pytest.mark.parametrize("case", ["four-region", "ten-region"])
 def test_anderson_shooting_reaches_the_plain_iterations_pmp_point(case):
-    from swarmocp.shooting import initial_guess, shoot
+    from swarmocp.groundtruth._shooting import initial_guess, shoot
 
     game = get_case(case)
     X1, X2 = sample_states(game.n_vertices, 6, seed=0)

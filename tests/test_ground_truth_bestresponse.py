@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from swarmocp import OpenLoopSchedule, get_case, simulate
-from swarmocp.bestresponse import _GridProblem, _opponents, best_response, nash_gap
-from swarmocp.sweep import expm_batch, extremal_control, flows, forward
+from swarmocp._pwc import expm_batch, flows, forward
+from swarmocp.groundtruth._bestresponse import _GridProblem, _opponents, best_response, nash_gap
+from swarmocp.groundtruth._sweep import extremal_control
 
 
 def _two_region_equilibrium(game, a, b):

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from swarmocp import Status, get_case, sample_states, simulate, solve_open_loop
-from swarmocp.multishoot import multiple_shooting_candidate
-from swarmocp.shooting import initial_guess
+from swarmocp.groundtruth._multishoot import multiple_shooting_candidate
+from swarmocp.groundtruth._shooting import initial_guess
 
 
 def test_two_region_casadi_matches_the_closed_form():

@@ -98,7 +98,7 @@ def _plot(result: Any, game: Any, path: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..solve import solve_open_loop
+    from ..groundtruth import solve_open_loop
 
     game = game_from_args(args)
     x1, x2 = _initial_state(args, game.n_vertices)

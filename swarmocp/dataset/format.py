@@ -22,8 +22,8 @@ import h5py
 import numpy as np
 
 from ..game import SwarmGame
+from ..groundtruth import Status
 from ..policy import OpenLoopSchedule
-from ..result import Status
 
 __all__ = ["ALTERNATIVE_FIELDS", "FORMAT_NAME", "FORMAT_VERSION", "GroundTruthDataset",
            "load_dataset", "read_meta", "write_dataset"]

@@ -218,7 +218,7 @@ def _run_pool(tasks, submit_args, workers: int):
     # forkserver: workers fork from a clean server process that has already imported the
     # solver, so they start in milliseconds without inheriting this process's threads.
     ctx = get_context("forkserver")
-    ctx.set_forkserver_preload(["swarmocp.dataset.sample", "swarmocp.solve"])
+    ctx.set_forkserver_preload(["swarmocp.dataset.sample", "swarmocp.groundtruth"])
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                              initializer=_worker_init) as pool:
         pending = set()

@@ -61,8 +61,7 @@ def _empty_record(game: SwarmGame, n_grid: int) -> dict[str, Any]:
 def solve_sample(game: SwarmGame, index: int, x1: np.ndarray, x2: np.ndarray,
                  options: dict[str, Any], grid: np.ndarray) -> dict[str, Any]:
     """Solve one initial state; never raises (a crash becomes a NUMERICAL_ERROR record)."""
-    from ..result import STATUS_MESSAGES, Status
-    from ..solve import solve_open_loop
+    from ..groundtruth import STATUS_MESSAGES, Status, solve_open_loop
 
     rec = _empty_record(game, grid.size)
     rec.update(index=index, payoffs=np.full(2, np.nan), nash_gap=np.nan, equilibrium="none")

@@ -120,7 +120,7 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
     budgets : dict, optional
         Training budgets to state in the report (``swarmocp reproduce`` passes them).
     """
-    from ..solve import solve_open_loop
+    from ..groundtruth import solve_open_loop
 
     t_start = time.perf_counter()
     ds = dataset if isinstance(dataset, GroundTruthDataset) else load_dataset(dataset)
@@ -140,7 +140,7 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
     X1, X2, Vt = ds.x1_0[cert], ds.x2_0[cert], ds.payoffs[cert]
     M = game.n_vertices
     fails: dict[str, int] = {}
-    from ..result import Status
+    from ..groundtruth import Status
 
     for s in ds.status[ds.done & ~ds.certified]:
         fails[Status(int(s)).name] = fails.get(Status(int(s)).name, 0) + 1
@@ -226,7 +226,7 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
             sch = ds.schedule(int(i))
             cands.append([sch] if sch is not None else [])
         # Also the open-loop best response to the realized opponent final state.
-        from ..bestresponse import best_response
+        from ..groundtruth import best_response
 
         for s, i in enumerate(gap_idx):
             y1, y2 = ev.trajectory.x1[s, -1], ev.trajectory.x2[s, -1]

@@ -38,14 +38,15 @@ from typing import Any
 
 import numpy as np
 
-from .bestresponse import nash_gap
-from .equilibrium import Strategy, double_oracle, iterate_best_responses
-from .game import SwarmGame
-from .policy import OpenLoopSchedule
-from .result import STATUS_MESSAGES, OpenLoopResult, Status
-from .shooting import GUESSES, initial_guess, shoot
-from .simulate import costates, simulate
-from .sweep import merge_times, resample, switching_times
+from .._pwc import merge_times, resample, switching_times
+from ..game import SwarmGame
+from ..policy import OpenLoopSchedule
+from ..simulate import costates, simulate
+from ._bestresponse import nash_gap
+from ._equilibrium import double_oracle, iterate_best_responses
+from ._result import STATUS_MESSAGES, OpenLoopResult, Status
+from ._shooting import GUESSES, initial_guess, shoot
+from ._strategy import Strategy
 
 __all__ = ["METHODS", "restart_guesses", "solve_open_loop"]
 
@@ -112,7 +113,7 @@ def _check_options(game: SwarmGame, method: str, options: dict[str, Any]) -> dic
         if opts[key] is not None and not isinstance(opts[key], dict):
             raise ValueError(f"`{key}` must be a dict or None; got {opts[key]!r}")
     if method == "casadi" and opts["casadi_options"]:
-        from .multishoot import check_options
+        from ._multishoot import check_options
         check_options(opts["casadi_options"])
     return opts
 
@@ -237,7 +238,7 @@ def _candidate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
             rec = {"guess": guess, "pmp_converged": False, "pmp_iterations": 0,
                    "pmp_residual": float("nan")}
     elif method == "casadi":
-        from .multishoot import multiple_shooting_candidate
+        from ._multishoot import multiple_shooting_candidate
         ms = multiple_shooting_candidate(game, x1_0, x2_0, s1, s2,
                                          **(opts["casadi_options"] or {}))
         rec = {"guess": guess, "casadi_converged": ms.converged,
@@ -252,7 +253,7 @@ def _candidate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
             rec.update(pmp_converged=sh.converged, pmp_iterations=sh.iterations,
                        pmp_residual=sh.residual)
     else:
-        from .bvp import bvp_candidate
+        from ._collocation import bvp_candidate
         bv = bvp_candidate(game, x1_0, x2_0, s1, s2, **(opts["bvp_options"] or {}))
         s1, s2 = bv.s1, bv.s2
         rec = {"guess": guess, "pmp_converged": bv.converged,

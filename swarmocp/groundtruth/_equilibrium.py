@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from .bestresponse import best_response
-from .game import SwarmGame
-from .sweep import final_state
+from ..game import SwarmGame
+from ._bestresponse import best_response
+from ._strategy import Strategy
 
 __all__ = ["BimatrixSolution", "Strategy", "double_oracle", "iterate_best_responses",
            "solve_bimatrix"]
@@ -38,23 +38,6 @@ _SUPPORT_ENUMERATION_MAX = 5
 
 #: Final states closer than this (max norm) are the same strategy outcome.
 SAME_STATE_ATOL = 1e-9
-
-
-@dataclass(frozen=True, eq=False)
-class Strategy:
-    """One player's open-loop control ``u`` (K, E) on ``times`` (K+1,) and its final density."""
-
-    times: np.ndarray
-    u: np.ndarray
-    final: np.ndarray
-    origin: str = ""
-
-    @classmethod
-    def of(cls, game: SwarmGame, x0: np.ndarray, times: np.ndarray, u: np.ndarray,
-           origin: str = "") -> Strategy:
-        times = np.asarray(times, dtype=float)
-        u = np.asarray(u, dtype=float)
-        return cls(times, u, final_state(game, times, u, x0), origin)
 
 
 def _payoff(game: SwarmGame, y1: np.ndarray, y2: np.ndarray) -> np.ndarray:

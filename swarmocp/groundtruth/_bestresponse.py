@@ -42,20 +42,12 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
-from .game import SwarmGame
-from .policy import OpenLoopSchedule
-from .simulate import simulate
-from .sweep import clear_memo as sweep_clear_memo
-from .sweep import (
-    compress,
-    expm_batch,
-    extremal_control,
-    final_state,
-    flows,
-    forward,
-    merge_times,
-    resample,
-)
+from .._pwc import compress, expm_batch, flows, forward, merge_times, resample
+from ..game import SwarmGame
+from ..policy import OpenLoopSchedule
+from ..simulate import simulate
+from ._sweep import clear_memo as sweep_clear_memo
+from ._sweep import extremal_control, final_state
 
 __all__ = ["BestResponse", "NashGap", "best_response", "clear_memo", "nash_gap",
            "response_objective"]

@@ -32,10 +32,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .equilibrium import Strategy
-from .game import SwarmGame
-from .policy import OpenLoopSchedule
-from .sweep import extremal_control
+from ..game import SwarmGame
+from ..policy import OpenLoopSchedule
+from ._strategy import Strategy
+from ._sweep import extremal_control
 
 __all__ = ["ShootingOutcome", "initial_guess", "shoot"]
 

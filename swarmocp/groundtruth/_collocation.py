@@ -24,12 +24,13 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_bvp
 
-from .equilibrium import Strategy
-from .game import SwarmGame
-from .policy import OpenLoopSchedule
-from .simulate import costates, simulate
-from .sweep import extremal_control, merge_times, resample
-from .symbolic import symbolic
+from .._pwc import merge_times, resample
+from ..game import SwarmGame
+from ..policy import OpenLoopSchedule
+from ..simulate import costates, simulate
+from ..symbolic import symbolic
+from ._strategy import Strategy
+from ._sweep import extremal_control
 
 __all__ = ["DEFAULT_SHARPNESS", "BVPOutcome", "bvp_candidate", "exact_pair", "guess_mesh"]
 

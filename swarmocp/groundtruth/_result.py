@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .policy import OpenLoopSchedule
+from ..policy import OpenLoopSchedule
 
 __all__ = ["STATUS_MESSAGES", "OpenLoopResult", "Status"]
 

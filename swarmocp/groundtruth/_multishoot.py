@@ -32,10 +32,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .bvp import DEFAULT_SHARPNESS, BVPOutcome, exact_pair, guess_mesh
-from .equilibrium import Strategy
-from .game import SwarmGame
-from .symbolic import symbolic
+from ..game import SwarmGame
+from ..symbolic import symbolic
+from ._collocation import DEFAULT_SHARPNESS, BVPOutcome, exact_pair, guess_mesh
+from ._strategy import Strategy
 
 __all__ = ["OPTIONS", "check_options", "multiple_shooting_candidate"]
 
