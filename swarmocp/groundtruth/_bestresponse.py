@@ -1,4 +1,6 @@
-"""Best responses and the Nash gap of open-loop strategy pairs (DESIGN.md §1).
+"""Best responses and the Nash gap of open-loop strategy pairs.
+
+(docs/model.md, "Nash gap and certificates")
 
 The players couple only through the terminal state, so player ``i``'s best
 response to any opponent control depends on the opponent's final density
