@@ -33,7 +33,7 @@ class PINNModel:
     """Feedback strategies of both players from a trained value network.
 
     ``control(t, x1, x2)`` gives each player the bang-bang law of its own value
-    gradient (DESIGN.md §1), batched: ``x1, x2`` ``(..., M)`` -> ``(..., E)``.
+    gradient (docs/model.md, "Bang-bang law"), batched: ``x1, x2`` ``(..., M)`` -> ``(..., E)``.
 
     Parameters
     ----------

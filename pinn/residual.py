@@ -1,7 +1,7 @@
 """The HJI residual of both players, a pure function of (value model, game, points).
 
 With time-to-go ``tau = T - t`` the feedback Nash values satisfy
-(DESIGN.md §1)
+(docs/model.md, "Feedback Nash (HJI)")
 
 .. math::
 

@@ -1,4 +1,4 @@
-"""The game's formulas, written once for every array backend (DESIGN.md §1).
+"""The game's formulas, written once for every array backend (docs/model.md, "Dynamics").
 
 Everything that defines the game — dynamics, switching functions,
 Hamiltonians, costate equations, bang-bang and smoothed control laws,

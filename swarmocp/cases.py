@@ -1,4 +1,4 @@
-"""The paper's case studies as presets (DESIGN.md §2)."""
+"""The paper's case studies as presets (docs/model.md, "Graph and controls")."""
 
 from __future__ import annotations
 

@@ -1,4 +1,7 @@
-"""The two-player swarm game: a graph, a horizon and a temperature (DESIGN.md §1)."""
+"""The two-player swarm game: a graph, a horizon and a temperature.
+
+(docs/model.md, "Graph and controls")
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Directed graphs with per-edge control bounds (DESIGN.md §1).
+"""Directed graphs with per-edge control bounds (docs/model.md, "Graph and controls").
 
 Vertices are numbered ``0 .. M-1`` in code and ``1 .. M`` in plots, docs and
 TOML files. An edge ``e = (s, t)`` carries the transition rate ``u_e`` of the

@@ -1,4 +1,4 @@
-"""Policies: anything with ``control(t, x1, x2) -> (u1, u2)`` (DESIGN.md §3).
+"""Policies: anything with ``control(t, x1, x2) -> (u1, u2)`` (docs/model.md, "Contracts").
 
 Policies are batch-aware: ``x1``, ``x2`` have shape ``(..., M)`` and the
 controls returned have shape ``(..., E)``. Open-loop schedules, the PINN and

@@ -300,7 +300,8 @@ def _render_index(index: dict[str, Any], out: Path) -> None:
                          f"{gb['same_equilibrium']} / {gb['n']}", "97 / 100"])
     md = [f"# swarmocp reproduce ({index['mode']} budgets)", "",
           f"Total wall time {index['wall_s']:.0f} s. The paper column holds the paper's "
-          "published numbers (DESIGN.md §5); the four-region row of the paper most likely used "
+          "published numbers (docs/model.md, 'Reference numbers'); the four-region row of "
+          "the paper most likely used "
           "alpha = 0.5, so four-region is shown at both temperatures.", "",
           "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     md += ["| " + " | ".join(r) + " |" for r in rows]

@@ -14,7 +14,9 @@ import swarmocp as so
 
 def two_region_value(x0: np.ndarray, y0: np.ndarray, *, horizon: float = 2.5, alpha: float = 1.0,
                      u_max: float = 1.0) -> np.ndarray:
-    """Closed-form equilibrium value ``d* tanh(alpha d*)`` of two-region (DESIGN.md §1).
+    """Closed-form equilibrium value ``d* tanh(alpha d*)`` of two-region.
+
+    (docs/model.md, "Two-region closed form")
 
     ``x0``, ``y0`` are the swarms' densities in region 1.
     """

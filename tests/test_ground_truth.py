@@ -27,7 +27,10 @@ from swarmocp.groundtruth._sweep import _MEMO, extremal_control
 
 
 def closed_form(game: SwarmGame, a: float, b: float) -> float:
-    """DESIGN.md §1: d* = 1 - exp(-T u_max)(1 - |x0 - y0|), value d* tanh(alpha d*)."""
+    """d* = 1 - exp(-T u_max)(1 - |x0 - y0|), value d* tanh(alpha d*).
+
+    (docs/model.md, "Two-region closed form")
+    """
     d = 1.0 - np.exp(-game.horizon * game.graph.u_max[0]) * (1.0 - abs(a - b))
     return d * np.tanh(game.alpha * d)
 

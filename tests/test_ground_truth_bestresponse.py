@@ -12,7 +12,10 @@ from swarmocp.groundtruth._sweep import extremal_control
 
 
 def _two_region_equilibrium(game, a, b):
-    """The separating closed-form equilibrium schedule of two-region (DESIGN.md §1)."""
+    """The separating closed-form equilibrium schedule of two-region.
+
+    (docs/model.md, "Two-region closed form")
+    """
     hi = game.graph.u_max[0]
     # edges: (0 -> 1), (1 -> 0); the player with more mass in region 1 gathers there
     to1, to2 = np.array([[0.0, hi]]), np.array([[hi, 0.0]])

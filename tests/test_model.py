@@ -109,7 +109,8 @@ def test_payoff_gradients_match_finite_differences_and_closed_form(rng):
 
 
 def test_two_region_paper_mean_value():
-    # DESIGN.md: the mean of d* tanh(d*) over x0, y0 ~ U(0, 1) at T = 2.5 is 0.697.
+    # docs/model.md, "Two-region closed form": the mean of d* tanh(d*) over
+    # x0, y0 ~ U(0, 1) at T = 2.5 is 0.697.
     g = np.linspace(0, 1, 801)
     x, y = np.meshgrid(g, g)
     assert abs(two_region_value(x, y).mean() - 0.697) < 1e-3

@@ -21,7 +21,10 @@ def _states(game: so.SwarmGame, n: int, seed: int) -> tuple[torch.Tensor, ...]:
 
 
 def closed_form(game: so.SwarmGame, rate: float | None = None) -> FunctionValue:
-    """``V = d* tanh(alpha d*)``, ``d* = 1 - exp(-tau u_max)(1 - |x - y|)`` (DESIGN.md §1)."""
+    """``V = d* tanh(alpha d*)``, ``d* = 1 - exp(-tau u_max)(1 - |x - y|)``.
+
+    (docs/model.md, "Two-region closed form")
+    """
     u = game.graph.u_max[0] if rate is None else rate
 
     def fn(x1: torch.Tensor, x2: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:

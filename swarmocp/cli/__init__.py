@@ -1,4 +1,4 @@
-"""The ``swarmocp`` command line (DESIGN.md §4).
+"""The ``swarmocp`` command line (docs/model.md, "Contracts").
 
 Each subcommand lives in its own module of this package with two functions:
 ``add_parser(subparsers)`` that declares its arguments and ``run(args) -> int``

@@ -10,7 +10,8 @@ from .common import print_json
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("cases", help="list preset games and their dimensions",
-                       description="List the preset games (DESIGN.md §2) and their dimensions.")
+                       description="List the preset games (docs/model.md, 'Graph and "
+                       "controls') and their dimensions.")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 

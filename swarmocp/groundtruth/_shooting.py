@@ -1,6 +1,7 @@
 """Indirect shooting for the open-loop Nash PMP with the exact (hard) bang-bang law.
 
-The PMP boundary-value problem (DESIGN.md §1) couples the players only through
+The PMP boundary-value problem (docs/model.md, "Open-loop Nash (PMP)") couples
+the players only through
 the terminal costates ``lam_i(T) = grad_{x_i} g_i(x_1(T), x_2(T))``, and with
 the hard bang-bang law the costate equation does not involve the state (see
 :mod:`swarmocp.sweep`). Shooting on the unknown *terminal states*

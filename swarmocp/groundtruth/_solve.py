@@ -19,7 +19,8 @@ Pipeline (docs/ground_truth.md):
    equilibrium already), then a double-oracle search for a mixed equilibrium.
 3. **Selection.** Among the distinct certified equilibria: pure before mixed,
    then the largest payoff sum ``J1 + J2`` (in two-region this is the closed
-   form of DESIGN.md §1), ties to the earliest guess. The others are returned
+   form of docs/model.md, "Two-region closed form"), ties to the earliest guess.
+   The others are returned
    as ``alternatives``.
 4. **Exactness check.** The returned schedule is re-simulated with
    :func:`swarmocp.simulate` (exact); payoffs are those of the simulation, and

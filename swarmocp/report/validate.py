@@ -29,7 +29,8 @@ from .render import render_report
 
 __all__ = ["PAPER_REFERENCE", "validate"]
 
-#: The paper's Table I and related numbers (DESIGN.md §5), labelled as the paper's.
+#: The paper's Table I and related numbers (docs/model.md, "Reference numbers"),
+#: labelled as the paper's.
 PAPER_REFERENCE: dict[str, dict[str, Any]] = {
     "two-region": {"mean_payoffs": [0.697, 0.697], "PINN": [-0.011, -0.012],
                    "Nash-DQN": [-0.162, -0.281], "bvp_converged": "150/150"},
