@@ -16,7 +16,7 @@ The pipeline, one concept per private module, bottom to top:
 The public surface is re-exported here and from :mod:`swarmocp`.
 """
 
-from ._bestresponse import BestResponse, NashGap, best_response, nash_gap
+from ._bestresponse import BestResponse, BestResponseOptions, NashGap, best_response, nash_gap
 from ._result import STATUS_MESSAGES, OpenLoopResult, Status
 from ._solve import METHODS, restart_guesses, solve_open_loop
 
@@ -24,6 +24,7 @@ __all__ = [
     "METHODS",
     "STATUS_MESSAGES",
     "BestResponse",
+    "BestResponseOptions",
     "NashGap",
     "OpenLoopResult",
     "Status",

@@ -37,6 +37,7 @@ concentrating mass on each vertex).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
@@ -51,11 +52,79 @@ from ..simulate import simulate
 from ._sweep import clear_memo as sweep_clear_memo
 from ._sweep import extremal_control, final_state
 
-__all__ = ["BestResponse", "NashGap", "best_response", "clear_memo", "nash_gap",
-           "response_objective"]
+__all__ = ["BestResponse", "BestResponseOptions", "NashGap", "best_response", "clear_memo",
+           "nash_gap", "response_objective"]
 
 _GL_NODES = np.array([0.5 - np.sqrt(0.15), 0.5, 0.5 + np.sqrt(0.15)])
 _GL_WEIGHTS = np.array([5.0, 8.0, 5.0]) / 18.0
+
+
+def _check_int(name: str, value: Any, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+        raise ValueError(f"`{name}` must be an integer >= {low}; got {value!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class BestResponseOptions:
+    """Settings of :func:`best_response` (validated at construction).
+
+    Attributes
+    ----------
+    n_intervals : int, default 24
+        Uniform grid intervals of the direct method (merged with each start's own grid).
+    n_local : int, default 3
+        Number of best starts optimized by L-BFGS-B.
+    n_random : int, default 0
+        Additional starts: extremals of random terminal costates (seeded by ``seed``).
+    max_iter : int, default 60
+        L-BFGS-B iterations per start (0: no local optimization, only the starts and
+        their bang-bang polishing, a cheap lower bound).
+    n_polish : int, default 4
+        Rounds of exact bang-bang polishing of each start and each local solution.
+    n_polished : int or None, default None
+        Polish only the given starts and this many of the other starts (the best by
+        payoff); None: all.
+    seed : int, default 0
+        Seed of the random starts (results are deterministic).
+    """
+
+    n_intervals: int = 24
+    n_local: int = 3
+    n_random: int = 0
+    max_iter: int = 60
+    n_polish: int = 4
+    n_polished: int | None = None
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        _check_int("n_intervals", self.n_intervals, 1)
+        _check_int("n_local", self.n_local, 1)
+        _check_int("n_random", self.n_random, 0)
+        _check_int("max_iter", self.max_iter, 0)
+        _check_int("n_polish", self.n_polish, 0)
+        if self.n_polished is not None:
+            _check_int("n_polished", self.n_polished, 0)
+        _check_int("seed", self.seed, 0)
+
+    def replace(self, **changes: Any) -> BestResponseOptions:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def coerce(cls, value: BestResponseOptions | dict[str, Any] | None) -> BestResponseOptions:
+        """``value`` as options: an instance, a dict of fields, or None (the defaults)."""
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if isinstance(value, dict):
+            unknown = sorted(set(value) - {f.name for f in dataclasses.fields(cls)})
+            if unknown:
+                raise ValueError(f"unknown best-response option(s) {unknown}; expected some of "
+                                 f"{sorted(f.name for f in dataclasses.fields(cls))}")
+            return cls(**value)
+        raise TypeError(f"best-response options must be BestResponseOptions, a dict or None; "
+                        f"got {type(value).__name__}")
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -266,9 +335,8 @@ def _polish(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, times
 def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
                   opponent_final_state: np.ndarray, *, weights: np.ndarray | None = None,
                   starts: list[tuple[np.ndarray, np.ndarray]] | None = None,
-                  n_intervals: int = 24, n_local: int = 3, n_random: int = 0,
-                  max_iter: int = 60, n_polish: int = 4, n_polished: int | None = None,
-                  seed: int = 0) -> BestResponse:
+                  options: BestResponseOptions | dict[str, Any] | None = None,
+                  **fields: Any) -> BestResponse:
     """Player ``player``'s best response to the opponent's final density (or a mixture of them).
 
     Parameters
@@ -284,20 +352,11 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
         Probabilities of the rows of ``opponent_final_state`` (default uniform).
     starts : list of (times, u), optional
         Extra starting controls (e.g. the candidate's own), ``times`` (K+1,), ``u`` (K, E).
-    n_intervals : int
-        Uniform grid intervals of the direct method (merged with each start's own grid).
-    n_local : int
-        Number of best starts optimized by L-BFGS-B (at least 3 for certification).
-    n_random : int
-        Additional starts: extremals of random terminal costates (seeded by ``seed``).
-    max_iter : int
-        L-BFGS-B iterations per start (0: no local optimization, only the
-        starts and their bang-bang polishing, a cheap lower bound).
-    n_polish : int
-        Rounds of exact bang-bang polishing of each start and each local solution.
-    n_polished : int, optional
-        Polish only the given starts and this many of the other starts (the
-        best by payoff); default all.
+    options : BestResponseOptions or dict, optional
+        Search settings (defaults: ``BestResponseOptions()``).
+    **fields
+        Individual fields of :class:`BestResponseOptions` (``n_intervals=...``), applied
+        on top of ``options``.
 
     Returns
     -------
@@ -310,12 +369,12 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
     if x0.ndim != 1:
         raise ValueError(f"`x_own_0` must be one density of shape (M,); got shape {x0.shape}")
     Y, w = _opponents(game, opponent_final_state, weights)
-    if isinstance(n_intervals, bool) or not isinstance(n_intervals, int) or n_intervals < 1:
-        raise ValueError(f"`n_intervals` must be a positive integer; got {n_intervals!r}")
-    if isinstance(n_local, bool) or not isinstance(n_local, int) or n_local < 1:
-        raise ValueError(f"`n_local` must be a positive integer; got {n_local!r}")
-    if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 0:
-        raise ValueError(f"`max_iter` must be a non-negative integer; got {max_iter!r}")
+    opts = BestResponseOptions.coerce(options)
+    if fields:
+        opts = BestResponseOptions.coerce({**dataclasses.asdict(opts), **fields})
+    n_intervals, n_local, n_random = opts.n_intervals, opts.n_local, opts.n_random
+    max_iter, n_polish, n_polished, seed = (opts.max_iter, opts.n_polish, opts.n_polished,
+                                            opts.seed)
     T = game.horizon
     g = game.graph
     M = game.n_vertices
