@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _meta import run_metadata
 
 import swarmocp as so
 from swarmocp.dataset import generate_dataset, load_dataset
@@ -103,6 +104,7 @@ def main() -> None:
         print(f"{key}: n={r['n']} wall {r['wall_s']:.1f} s (target <= {target} s), certified "
               f"{r['certified']}, failed {r['failed_by_status']}, median solve "
               f"{r['median_solve_s']:.4f} s")
+    res["meta"] = run_metadata(seed=0, config=vars(args))
     Path(args.out).write_text(json.dumps(res, indent=2, default=float) + "\n")
     print(f"wrote {args.out}")
 

@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _meta import run_metadata
 
 from swarmocp import get_case, sample_states, simulate, solve_open_loop
 from swarmocp.groundtruth._bestresponse import clear_memo
@@ -198,6 +199,7 @@ def main(argv: list[str] | None = None) -> int:
                       f"{fails or ''}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    summary["meta"] = run_metadata(seed=0, config=vars(args))
     out.write_text(json.dumps(summary, indent=1, default=float))
     print(f"\nsummary: {out}; per-state journal: {journal}")
     return 0

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _meta import run_metadata
 
 import swarmocp as so
 
@@ -223,6 +224,7 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps(report["four-region"], indent=2), flush=True)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
+        report["meta"] = run_metadata(seed=args.seed, config=vars(args))
         (args.out / "bench_nashq.json").write_text(json.dumps(report, indent=2))
     if args.json:
         print(json.dumps(report))

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _meta import run_metadata
 
 import swarmocp as so
 
@@ -216,7 +217,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print JSON only")
     args = p.parse_args(argv)
     results = [run_case(c, args) for c in (args.case or ["two-region"])]
-    text = json.dumps(results if len(results) > 1 else results[0], indent=2)
+    meta = run_metadata(seed={"evaluation": args.seed, "train": args.train_seed,
+                              "train_seeds": args.train_seeds}, config=vars(args))
+    if len(results) == 1:
+        results[0]["meta"] = meta
+    text = json.dumps({"results": results, "meta": meta} if len(results) > 1 else results[0],
+                      indent=2)
     if args.out:
         Path(args.out).write_text(text + "\n", encoding="utf-8")
     if args.json:
