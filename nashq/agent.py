@@ -21,6 +21,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from swarmocp._torch import resolve_device, resolve_dtype
+
 from .config import NashQConfig
 from .stage import StageSolution, solve_stage_batch
 
@@ -61,8 +63,8 @@ class NashDQNAgent:
 
     def __init__(self, obs_dim: int, n_actions: int, config: NashQConfig) -> None:
         self.config = config
-        self.device = torch.device(config.device)
-        self.dtype = getattr(torch, config.dtype)
+        self.device = resolve_device(config.device)
+        self.dtype = resolve_dtype(config.dtype)
         self.n_actions = n_actions
         gen_state = torch.random.get_rng_state()
         torch.manual_seed(config.seed)

@@ -72,7 +72,17 @@ class NashQConfig:
     checkpoint_every : int
         Episodes between checkpoints (0: only at the end).
     device, dtype : str
-        torch device and floating dtype.
+        torch device (``"cpu"``, ``"cuda"``, ``"cuda:N"`` or ``"auto"``: CUDA when
+        available) and floating dtype.
+    threads : int or "auto"
+        torch intra-op CPU threads while training (``torch.set_num_threads``,
+        restored when :func:`nashq.train` returns). ``"auto"``:
+        ``$OMP_NUM_THREADS`` if set, else 1 on machines with at most 4 usable
+        cores and ``min(cores // 2, 8)`` on larger ones
+        (:func:`swarmocp._torch.auto_threads`); torch's own default, one thread
+        per core, oversubscribes a small machine as soon as another process is
+        busy, and the Q-networks are too small to gain from many threads. A run
+        may resume with another thread count.
     """
 
     dt: float = DEFAULT_DT
@@ -98,6 +108,7 @@ class NashQConfig:
     checkpoint_every: int = 50
     device: str = "cpu"
     dtype: str = "float32"
+    threads: int | str = "auto"
 
     def __post_init__(self) -> None:
         ints = {"episodes": 1, "n_envs": 1, "updates_per_step": 1, "batch_size": 1,
@@ -134,6 +145,10 @@ class NashQConfig:
                              f"{self.stage_method!r}")
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"`dtype` must be 'float32' or 'float64'; got {self.dtype!r}")
+        if self.threads != "auto" and (isinstance(self.threads, bool)
+                                       or not isinstance(self.threads, int) or self.threads < 1):
+            raise ValueError(f"`threads` must be a positive integer or 'auto'; got "
+                             f"{self.threads!r}")
         if not isinstance(self.double, bool):
             raise ValueError(f"`double` must be true or false; got {self.double!r}")
 

@@ -16,7 +16,6 @@ a file is reported as a ``ValueError`` naming it. Metadata is JSON/TOML.
 from __future__ import annotations
 
 import json
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +23,9 @@ import numpy as np
 import torch
 
 from swarmocp import SwarmGame
+from swarmocp._io import atomic_write_text
+from swarmocp._torch import atomic_save, resolve_device, resolve_dtype
+from swarmocp._torch import safe_load as safe_torch_load
 
 from .agent import NashDQNAgent, QNetwork
 from .config import NashQConfig
@@ -35,21 +37,6 @@ __all__ = ["MODEL_FORMAT", "NashQPolicy", "load_policy", "safe_torch_load", "sav
 MODEL_FORMAT = "nashq-model"
 MODEL_VERSION = 1
 MIXED = ("mean", "mode")
-
-
-def safe_torch_load(path: str | Path, map_location: Any = "cpu") -> Any:
-    """``torch.load(path, weights_only=True)``; a file that is not plain tensors -> ValueError."""
-    path = Path(path)
-    try:
-        return torch.load(path, map_location=map_location, weights_only=True)
-    except FileNotFoundError:
-        raise ValueError(f"model file {str(path)!r} does not exist") from None
-    except (pickle.UnpicklingError, RuntimeError, EOFError, AttributeError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ValueError(f"refusing to load {str(path)!r}: it is not a plain tensor file "
-                         f"(torch.load with weights_only=True rejected it: {first}). Model "
-                         f"files must hold tensors only; never load untrusted pickles."
-                         ) from None
 
 
 class NashQPolicy:
@@ -113,7 +100,10 @@ class NashQPolicy:
 
 
 def save_model(path: str | Path, agent: NashDQNAgent, game: SwarmGame) -> Path:
-    """Write the model directory ``path`` (see the module docstring); return it."""
+    """Write the model directory ``path`` (see the module docstring); return it.
+
+    Each file is written atomically (:mod:`swarmocp._io`), ``model.json`` last.
+    """
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
     n = agent.n_actions
@@ -121,12 +111,10 @@ def save_model(path: str | Path, agent: NashDQNAgent, game: SwarmGame) -> Path:
             "obs_dim": 2 * game.n_vertices + 1, "dt": agent.config.dt,
             "actions": control_vertices(game).tolist()}
     weights = {"q1": agent.q[0].state_dict(), "q2": agent.q[1].state_dict()}
-    tmp = path / "weights.pt.tmp"
-    torch.save(weights, tmp)
-    tmp.replace(path / "weights.pt")
-    (path / "game.toml").write_text(game.to_toml(), encoding="utf-8")
-    (path / "config.json").write_text(agent.config.to_json(), encoding="utf-8")
-    (path / "model.json").write_text(json.dumps(meta, indent=2), encoding="utf-8")
+    atomic_save(weights, path / "weights.pt")
+    atomic_write_text(path / "game.toml", game.to_toml())
+    atomic_write_text(path / "config.json", agent.config.to_json())
+    atomic_write_text(path / "model.json", json.dumps(meta, indent=2))
     return path
 
 
@@ -159,7 +147,7 @@ def load_policy(path: str | Path, *, mixed: str = "mean", device: str = "cpu",
     nets = []
     for key in ("q1", "q2"):
         q = QNetwork(2 * game.n_vertices + 1, n, n, config.hidden, config.activation)
-        q = q.to(torch.device(device), getattr(torch, config.dtype))
+        q = q.to(resolve_device(device), resolve_dtype(config.dtype))
         try:
             q.load_state_dict(weights[key])
         except RuntimeError as exc:

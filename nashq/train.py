@@ -26,10 +26,12 @@ import numpy as np
 import torch
 
 from swarmocp import SwarmGame
+from swarmocp._torch import atomic_save, safe_load, use_threads
 
 from .agent import NashDQNAgent
 from .config import NashQConfig, epsilon_at
 from .env import SwarmEnv
+from .policy import NashQPolicy, save_model
 from .replay import ReplayBuffer
 
 __all__ = ["LOG_COLUMNS", "TrainResult", "train"]
@@ -72,8 +74,6 @@ class TrainResult:
 
     def policy(self, **kwargs: Any) -> Any:
         """The trained networks as a :class:`nashq.policy.NashQPolicy`."""
-        from .policy import NashQPolicy
-
         return NashQPolicy.from_agent(self.agent, self.game, **kwargs)
 
 
@@ -84,21 +84,18 @@ def _save_checkpoint(path: Path, agent: NashDQNAgent, buffer: ReplayBuffer,
     state = {"agent": agent.state_dict(), "buffer": buf,
              "rng": json.dumps(rng.bit_generator.state), "counters": dict(counters),
              "config": agent.config.to_json()}
-    tmp = path.with_suffix(".tmp")
-    torch.save(state, tmp)
-    tmp.replace(path)
+    atomic_save(state, path)
 
 
 def _load_checkpoint(path: Path, agent: NashDQNAgent, buffer: ReplayBuffer,
                      rng: np.random.Generator) -> dict[str, int]:
-    from .policy import safe_torch_load
-
-    state = safe_torch_load(path, map_location=agent.device)
+    state = safe_load(path, map_location=agent.device)
     saved = NashQConfig.from_dict(json.loads(state["config"]))
-    if saved.replace(episodes=agent.config.episodes) != agent.config.replace(
-            episodes=agent.config.episodes):
+    free = {"episodes": agent.config.episodes, "threads": agent.config.threads}
+    if saved.replace(**free) != agent.config.replace(**free):
         raise ValueError(f"checkpoint {str(path)!r} was written with a different config; "
-                         f"resume with the same config (only `episodes` may change)")
+                         f"resume with the same config (only `episodes` and `threads` may "
+                         f"change)")
     agent.load_state_dict(state["agent"])
     buffer.load_state_dict({k: (v.numpy() if isinstance(v, torch.Tensor) else v)
                             for k, v in state["buffer"].items()})
@@ -125,10 +122,22 @@ def train(game: SwarmGame, config: NashQConfig | None = None, *, out: str | Path
     max_episodes, max_seconds : optional
         Stop early after this many episodes in this call / this wall time
         (a checkpoint is written; ``resume=True`` continues).
+
+    Runs with ``config.threads`` torch threads (the previous count is restored
+    on return). Checkpoints and the model are written atomically.
     """
     cfg = config or NashQConfig()
     if not isinstance(cfg, NashQConfig):
         raise TypeError(f"`config` must be a NashQConfig; got {type(cfg).__name__}")
+    with use_threads(cfg.threads):
+        return _train(game, cfg, out=out, resume=resume, progress=progress,
+                      max_episodes=max_episodes, max_seconds=max_seconds)
+
+
+def _train(game: SwarmGame, cfg: NashQConfig, *, out: str | Path | None, resume: bool,
+           progress: bool | None, max_episodes: int | None,
+           max_seconds: float | None) -> TrainResult:
+    """:func:`train` after the config check, at the chosen thread count."""
     env = SwarmEnv(game, dt=cfg.dt, n_envs=cfg.n_envs, sampler=cfg.sampler)
     agent = NashDQNAgent(env.obs_dim, env.n_actions, cfg)
     buffer = ReplayBuffer(cfg.buffer_size, env.obs_dim)
@@ -214,8 +223,6 @@ def train(game: SwarmGame, config: NashQConfig | None = None, *, out: str | Path
             log_file.close()
     if outdir is not None:
         _save_checkpoint(outdir / CHECKPOINT, agent, buffer, rng, counters)
-        from .policy import save_model
-
         save_model(outdir, agent, game)
     return TrainResult(agent=agent, game=game, config=cfg, episodes=counters["episode"],
                        env_steps=counters["env_steps"], updates=counters["updates"],

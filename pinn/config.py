@@ -97,6 +97,18 @@ class PINNConfig:
     dtype : {"float32", "float64"}
     device : {"auto", "cpu", "cuda", ...}
         ``"auto"``: CUDA when available, else CPU.
+    threads : int or "auto"
+        torch intra-op CPU threads while training (``torch.set_num_threads``,
+        restored when :func:`pinn.train` returns). ``"auto"``:
+        ``$OMP_NUM_THREADS`` if set, else 1 on machines with at most 4 usable
+        cores and ``min(cores // 2, 8)`` on larger ones
+        (:func:`swarmocp._torch.auto_threads`). torch's own default, one thread
+        per core, oversubscribes a small machine as soon as another process is
+        busy: 50 steps of the four-region preset took seconds instead of a
+        fraction of one on 2 shared cores (``benchmarks/bench_threads.py``).
+        The networks are small, so more threads gain little. A run may resume
+        with another thread count; trained numbers are bitwise reproducible at
+        the same count.
     log_every, checkpoint_every : int
         CSV log and checkpoint periods (steps).
     """
@@ -134,6 +146,7 @@ class PINNConfig:
     seed: int = 0
     dtype: str = "float32"
     device: str = "auto"
+    threads: int | str = "auto"
     log_every: int = 50
     checkpoint_every: int = 1000
 
@@ -182,6 +195,10 @@ class PINNConfig:
         if not isinstance(self.device, str) or not self.device:
             raise ValueError(f"`device` must be 'auto', 'cpu', 'cuda' or 'cuda:N'; got "
                              f"{self.device!r}")
+        if self.threads != "auto" and (isinstance(self.threads, bool)
+                                       or not isinstance(self.threads, int) or self.threads < 1):
+            raise ValueError(f"`threads` must be a positive integer or 'auto'; got "
+                             f"{self.threads!r}")
         if self.resample_fraction + self.rollout_fraction >= 1:
             raise ValueError(f"`resample_fraction` + `rollout_fraction` must be < 1; got "
                              f"{self.resample_fraction} + {self.rollout_fraction}")
@@ -202,6 +219,12 @@ class PINNConfig:
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)
+
+    def training_json(self) -> str:
+        """:meth:`to_json` without the run-only ``threads``: what a resumed run must match."""
+        d = self.to_dict()
+        d.pop("threads")
+        return json.dumps(d, sort_keys=True)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], *, source: str = "<dict>") -> PINNConfig:

@@ -9,14 +9,13 @@ code when unpickled; such a file is reported as a ``ValueError``.
 from __future__ import annotations
 
 import json
-import pickle
-import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
+from swarmocp._torch import atomic_save, resolve_device, resolve_dtype, safe_load
 from swarmocp.game import SwarmGame
 
 from .config import PINNConfig
@@ -111,12 +110,10 @@ class PINNModel:
 
     # ----------------------------------------------------------------- files
     def save(self, path: str | Path) -> Path:
-        """Write weights, game TOML and config JSON to one safe file."""
-        path = Path(path)
+        """Write weights, game TOML and config JSON to one safe file, atomically."""
         state = {k: v.detach().cpu() for k, v in self.network.state_dict().items()}
-        torch.save({"format": MODEL_FORMAT, "game_toml": self.game.to_toml(),
-                    "config_json": self.config.to_json(), "state_dict": state}, path)
-        return path
+        return atomic_save({"format": MODEL_FORMAT, "game_toml": self.game.to_toml(),
+                            "config_json": self.config.to_json(), "state_dict": state}, path)
 
     @classmethod
     def load(cls, path: str | Path, *, device: str | torch.device = "cpu") -> PINNModel:
@@ -135,27 +132,14 @@ def load_model(path: str | Path, *, device: str | torch.device = "cpu") -> PINNM
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"model file {str(path)!r} does not exist")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # pickle-protocol notices
-            blob = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as exc:
-        lines = [ln.strip() for ln in str(exc).splitlines() if "Unsupported" in ln]
-        why = lines[0].rstrip(".") if lines else "it references code, not plain data"
-        raise ValueError(f"refusing to load {str(path)!r}: not a plain-data swarmocp model file "
-                         f"({why}); model files hold only tensors, TOML and JSON and are never "
-                         f"unpickled with code execution") from None
-    except (RuntimeError, EOFError, OSError) as exc:
-        raise ValueError(f"cannot read model file {str(path)!r}: {exc}") from None
+    blob = safe_load(path, map_location="cpu")
     if not isinstance(blob, dict) or blob.get("format") != MODEL_FORMAT:
         raise ValueError(f"{str(path)!r} is not a swarmocp PINN model (expected format "
                          f"{MODEL_FORMAT!r})")
     game = SwarmGame.from_toml_string(blob["game_toml"], source=f"{path}:game")
     config = PINNConfig.from_dict(json.loads(blob["config_json"]), source=f"{path}:config")
-    dtype = torch.float64 if config.dtype == "float64" else torch.float32
+    dtype = resolve_dtype(config.dtype)
     net = ValueNetwork(game, width=config.width, depth=config.depth, terminal=config.terminal,
                        share_players=config.share_players)
     net.load_state_dict(blob["state_dict"])
-    from .train import resolve_device
-
     return PINNModel(net.to(device=resolve_device(device), dtype=dtype), game, config)

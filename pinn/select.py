@@ -18,8 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from swarmocp._torch import use_threads
+
 from .config import PINNConfig
 from .data import Supervision
+from .policy import load_model
 from .train import TrainResult, train
 
 __all__ = [
@@ -135,6 +138,9 @@ def train_best_of(game: Any, config: PINNConfig, seeds: Sequence[int], *,
         and ``BASE.seedS.pt`` (the finished seed's model). With ``resume``,
         finished seeds are loaded from their model files and an interrupted
         one continues from its checkpoint.
+
+    ``config.threads`` applies to the trainings and the validation roll-outs
+    (the previous count is restored on return).
     """
     seeds = list(seeds)
     if not seeds or any(isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0
@@ -145,32 +151,33 @@ def train_best_of(game: Any, config: PINNConfig, seeds: Sequence[int], *,
     t0 = time.perf_counter()
     best: tuple[float, Any, TrainResult | None, int] | None = None
     scores = []
-    for s in seeds:
-        cfg = config.replace(seed=int(s))
-        ckpt = done = None
-        if checkpoint is not None:
-            ckpt, done = Path(f"{checkpoint}.seed{int(s)}"), Path(f"{checkpoint}.seed{int(s)}.pt")
-        res: TrainResult | None = None
-        if resume and done is not None and done.exists():
-            from .policy import load_model
-
-            model = load_model(done)
-            if model.config.to_json() != cfg.to_json() or model.game.to_toml() != game.to_toml():
-                raise ValueError(f"{str(done)!r} belongs to another game or config")
-            train_time = float("nan")
-        else:
-            res = train(game, cfg, data=data, checkpoint=ckpt,
-                        resume=bool(resume and ckpt is not None and ckpt.exists()),
-                        progress=progress)
-            model, train_time = res.model(), res.wall_time_s
-            if done is not None:
-                model.save(done)
-        mean, se = validation_score(model, game, x1, x2, V, dt=dt)
-        score = float(np.max(np.abs(mean)))
-        scores.append(ValidationScore(seed=int(s), mean_gap=mean, stderr=se, score=score,
-                                      train_time_s=train_time))
-        if best is None or score < best[0]:
-            best = (score, model, res, int(s))
+    with use_threads(config.threads):  # the closed-loop scoring too
+        for s in seeds:
+            cfg = config.replace(seed=int(s))
+            ckpt = done = None
+            if checkpoint is not None:
+                base = f"{checkpoint}.seed{int(s)}"
+                ckpt, done = Path(base), Path(f"{base}.pt")
+            res: TrainResult | None = None
+            if resume and done is not None and done.exists():
+                model = load_model(done)
+                if (model.config.training_json() != cfg.training_json()
+                        or model.game.to_toml() != game.to_toml()):
+                    raise ValueError(f"{str(done)!r} belongs to another game or config")
+                train_time = float("nan")
+            else:
+                res = train(game, cfg, data=data, checkpoint=ckpt,
+                            resume=bool(resume and ckpt is not None and ckpt.exists()),
+                            progress=progress)
+                model, train_time = res.model(), res.wall_time_s
+                if done is not None:
+                    model.save(done)
+            mean, se = validation_score(model, game, x1, x2, V, dt=dt)
+            score = float(np.max(np.abs(mean)))
+            scores.append(ValidationScore(seed=int(s), mean_gap=mean, stderr=se, score=score,
+                                          train_time_s=train_time))
+            if best is None or score < best[0]:
+                best = (score, model, res, int(s))
     assert best is not None
     return Selection(model=best[1], result=best[2], seed=best[3], scores=tuple(scores),
                      wall_time_s=time.perf_counter() - t0)

@@ -21,8 +21,8 @@ resumed from a checkpoint continues exactly as it would have.
 from __future__ import annotations
 
 import csv
+import json
 import math
-import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -31,11 +31,14 @@ from typing import Any
 
 import torch
 
+from swarmocp._torch import atomic_save, resolve_device, resolve_dtype, safe_load, use_threads
+
 from .config import PINNConfig
 from .coords import reduce_gradient
 from .data import Supervision
 from .network import ValueNetwork
 from .ops import torch_algebra
+from .policy import PINNModel
 from .residual import hji_residual, nash_controls
 
 __all__ = ["TrainResult", "horizon_schedule", "lr_schedule", "resolve_device",
@@ -44,19 +47,6 @@ __all__ = ["TrainResult", "horizon_schedule", "lr_schedule", "resolve_device",
 LOG_COLUMNS = ("step", "phase", "lr", "tau_max", "loss", "residual_1", "residual_2",
                "terminal", "data_value", "data_costate", "data_switching", "data_nonselected",
                "elapsed_s")
-
-
-def resolve_device(device: str | torch.device | None) -> torch.device:
-    """``"auto"``/``None`` -> CUDA if available else CPU; otherwise checked as given."""
-    if device is None or str(device) == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    try:
-        dev = torch.device(device)
-    except (RuntimeError, TypeError):
-        raise ValueError(f"`device` must be auto, cpu, cuda or cuda:N; got {device!r}") from None
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"`device` {device!r} requested but CUDA is not available here")
-    return dev
 
 
 def horizon_schedule(step: int, config: PINNConfig, horizon: float) -> float:
@@ -117,9 +107,8 @@ class TrainResult:
     lbfgs_loss: float | None = None
     device: str = "cpu"
 
-    def model(self) -> Any:
-        from .policy import PINNModel
-
+    def model(self) -> PINNModel:
+        """The trained network as a swarmocp policy."""
         return PINNModel(self.network, self.game, self.config)
 
 
@@ -279,10 +268,194 @@ def _rollout_points(net: ValueNetwork, game: Any, cfg: PINNConfig, tau_max: floa
     return tuple(torch.cat(c) for c in zip(*pts, strict=True))
 
 
-def _save_checkpoint(path: Path, state: dict[str, Any]) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
+@dataclass(eq=False)
+class _Run:
+    """The mutable state of one training: what a checkpoint holds, and where it goes."""
+
+    game: Any
+    cfg: PINNConfig
+    net: ValueNetwork
+    opt: torch.optim.Optimizer
+    gen: torch.Generator
+    dev: torch.device
+    dtype: torch.dtype
+    data: Supervision | None
+    ckpt: Path | None
+    start: int = 0
+    elapsed: float = 0.0
+    step: int = 0
+    hard: tuple[torch.Tensor, ...] | None = None
+    pool: tuple[torch.Tensor, ...] | None = None
+    history: list[dict[str, Any]] = field(default_factory=list)
+
+    def snapshot(self, step: int, wall: float) -> dict[str, Any]:
+        return {"model": self.net.state_dict(), "optimizer": self.opt.state_dict(),
+                "step": step, "rng": self.gen.get_state(), "elapsed_s": wall,
+                "config_json": self.cfg.to_json(), "game_toml": self.game.to_toml(),
+                "hard": list(self.hard) if self.hard is not None else None,
+                "pool": list(self.pool) if self.pool is not None else None}
+
+    def save(self, step: int, wall: float) -> None:
+        """Write the checkpoint (atomically), if there is one."""
+        if self.ckpt is not None:
+            atomic_save(self.snapshot(step, wall), self.ckpt)
+
+
+def _same_training(config_json: Any, cfg: PINNConfig) -> bool:
+    """Whether a checkpoint's config JSON is ``cfg`` up to the run-only ``threads``."""
+    if not isinstance(config_json, str):
+        return False
+    try:
+        saved = json.loads(config_json)
+    except json.JSONDecodeError:
+        return False
+    if not isinstance(saved, dict):
+        return False
+    saved.pop("threads", None)
+    return json.dumps(saved, sort_keys=True) == cfg.training_json()
+
+
+def _setup(game: Any, cfg: PINNConfig, data: Supervision | None,
+           checkpoint: str | Path | None, resume: bool,
+           device: str | torch.device | None) -> _Run:
+    """Seed, build the network and optimizer, move the data, and resume from the checkpoint."""
+    dev = resolve_device(device if device is not None else cfg.device)
+    dtype = resolve_dtype(cfg.dtype)
+    torch.manual_seed(cfg.seed)
+    gen = torch.Generator(device=dev).manual_seed(cfg.seed)
+    net = ValueNetwork(game, width=cfg.width, depth=cfg.depth, terminal=cfg.terminal,
+                       share_players=cfg.share_players).to(device=dev, dtype=dtype)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    if data is not None:
+        data = data.to(dev, dtype)
+        if len(data) == 0:
+            data = None
+    ckpt = Path(checkpoint) if checkpoint is not None else None
+    run = _Run(game=game, cfg=cfg, net=net, opt=opt, gen=gen, dev=dev, dtype=dtype, data=data,
+               ckpt=ckpt)
+    if resume:
+        if ckpt is None or not ckpt.exists():
+            raise ValueError(f"`resume` needs an existing checkpoint; got {checkpoint!r}")
+        state = safe_load(ckpt, map_location=dev)
+        if (not isinstance(state, dict) or not _same_training(state.get("config_json"), cfg)
+                or state.get("game_toml") != game.to_toml()):
+            raise ValueError(f"checkpoint {str(ckpt)!r} belongs to another game or config")
+        net.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        gen.set_state(state["rng"].cpu())
+        run.start, run.elapsed = int(state["step"]), float(state["elapsed_s"])
+        if state.get("hard") is not None:
+            run.hard = tuple(state["hard"])
+        if state.get("pool") is not None:
+            run.pool = tuple(state["pool"])
+    run.step = run.start
+    return run
+
+
+def _batch(run: _Run, step: int, tau_max: float, pre: bool
+           ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """Step ``step``'s collocation points (fresh, hard and on-policy) and data indices."""
+    game, cfg, gen, dev, dtype = run.game, run.cfg, run.gen, run.dev, run.dtype
+    if (cfg.resample_every and not pre and tau_max > 0
+            and (step - cfg.pretrain_steps) % cfg.resample_every == 0):
+        run.hard = _hard_points(run.net, game, cfg, tau_max, gen, dev, dtype)
+    if (cfg.rollout_every and not pre and tau_max > 0
+            and (step - cfg.pretrain_steps) % cfg.rollout_every == 0):
+        run.pool = _rollout_points(run.net, game, cfg, tau_max, gen, dev, dtype)
+    extra = []
+    if run.hard is not None and not pre and cfg.resample_every:
+        extra.append((run.hard, round(cfg.resample_fraction * cfg.batch_size)))
+    if run.pool is not None and not pre and cfg.rollout_every:
+        extra.append((run.pool, round(cfg.rollout_fraction * cfg.batch_size)))
+    x1, x2, tau = sample_points(game, cfg.batch_size - sum(k for _, k in extra), tau_max, gen,
+                                terminal_fraction=cfg.terminal_fraction,
+                                boundary_fraction=cfg.boundary_fraction,
+                                boundary_sharpness=cfg.boundary_sharpness, device=dev,
+                                dtype=dtype)
+    for src, k in extra:
+        pick = torch.randint(0, src[0].shape[0], (k,), generator=gen, device=dev)
+        x1 = torch.cat([x1, src[0][pick]])
+        x2 = torch.cat([x2, src[1][pick]])
+        tau = torch.cat([tau, src[2][pick]])
+    idx = None
+    if run.data is not None:
+        idx = torch.randint(0, len(run.data), (min(cfg.data_batch, len(run.data)),),
+                            generator=gen, device=dev)
+    return x1, x2, tau, idx
+
+
+class _Log:
+    """The optional CSV log: rows of :data:`LOG_COLUMNS`, flushed as they come.
+
+    A log is an append-only record that must survive a crash up to its last
+    row, so it is written in place rather than through :mod:`swarmocp._io`.
+    """
+
+    def __init__(self, path: str | Path | None, resume: bool) -> None:
+        self.file = None
+        self.writer: csv.DictWriter | None = None
+        if path is not None:
+            path = Path(path)
+            new = not (resume and path.exists())
+            self.file = path.open("w" if new else "a", newline="", encoding="utf-8")
+            self.writer = csv.DictWriter(self.file, fieldnames=LOG_COLUMNS)
+            if new:
+                self.writer.writeheader()
+
+    def write(self, row: dict[str, Any], *, flush: bool = True) -> None:
+        if self.writer is not None and self.file is not None:
+            self.writer.writerow(row)
+            if flush:
+                self.file.flush()
+
+    def close(self) -> None:
+        if self.file is not None:
+            self.file.close()
+            self.file = None
+
+
+def _adam_loop(run: _Run, stop: int, log: _Log, progress: bool, t0: float) -> None:
+    """Adam steps ``run.start`` .. ``stop - 1`` with logging and periodic checkpoints.
+
+    On Ctrl-C the checkpoint is written at the step reached and the interrupt
+    propagates.
+    """
+    from tqdm.auto import tqdm
+
+    cfg, opt = run.cfg, run.opt
+    T = run.game.horizon
+    bar = tqdm(total=cfg.total_steps, initial=run.start, disable=not progress, desc="pinn",
+               file=sys.stderr, dynamic_ncols=True)
+    try:
+        for step in range(run.start, stop):
+            run.step = step
+            tau_max = horizon_schedule(step, cfg, T)
+            lr = lr_schedule(step, cfg)
+            for group in opt.param_groups:
+                group["lr"] = lr
+            pre = step < cfg.pretrain_steps
+            x1, x2, tau, idx = _batch(run, step, tau_max, pre)
+            terms = _loss_terms(run.net, run.game, cfg, x1, x2, tau, run.data, idx)
+            opt.zero_grad(set_to_none=True)
+            terms["loss"].backward()
+            opt.step()
+            done = step + 1
+            if done % cfg.log_every == 0 or done == cfg.total_steps:
+                row = {"step": done, "phase": "pretrain" if pre else "adam", "lr": lr,
+                       "tau_max": tau_max, "elapsed_s": time.perf_counter() - t0,
+                       **{k: float(v.detach()) for k, v in terms.items()}}
+                run.history.append(row)
+                log.write(row)
+                bar.set_postfix(loss=f"{row['loss']:.2e}", tau=f"{tau_max:.2f}")
+            bar.update(1)
+            if run.ckpt is not None and done % cfg.checkpoint_every == 0:
+                run.save(done, time.perf_counter() - t0)
+        run.step = stop
+    except KeyboardInterrupt:
+        run.save(run.step, time.perf_counter() - t0)
+        raise
+    finally:
+        bar.close()
 
 
 def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
@@ -292,6 +465,11 @@ def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
           stop_at_step: int | None = None) -> TrainResult:
     """Train a :class:`~pinn.network.ValueNetwork` for ``game``.
 
+    Composes :func:`_setup` (seeding, network, optimizer, resume), the Adam
+    loop (:func:`_adam_loop`) and the optional L-BFGS polish
+    (:func:`_polish`), with ``config.threads`` torch threads (the previous
+    count is restored on return).
+
     Parameters
     ----------
     game : SwarmGame
@@ -299,8 +477,9 @@ def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
     data : Supervision, optional
         Enables the supervised/hybrid loss terms.
     checkpoint : path, optional
-        Written every ``config.checkpoint_every`` steps, at the end and on
-        interruption (Ctrl-C); with ``resume=True`` training continues from it.
+        Written (atomically) every ``config.checkpoint_every`` steps, at the end
+        and on interruption (Ctrl-C); with ``resume=True`` training continues
+        from it.
     log_csv : path, optional
         Every ``config.log_every`` steps one row of :data:`LOG_COLUMNS`.
     progress : bool, optional
@@ -311,142 +490,37 @@ def train(game: Any, config: PINNConfig, *, data: Supervision | None = None,
         Stop after this many steps as if interrupted (checkpoint written, no
         L-BFGS); a later ``resume=True`` run continues to the end.
     """
-    from tqdm.auto import tqdm
-
     cfg = config
-    dev = resolve_device(device if device is not None else cfg.device)
-    dtype = torch.float64 if cfg.dtype == "float64" else torch.float32
-    torch.manual_seed(cfg.seed)
-    gen = torch.Generator(device=dev).manual_seed(cfg.seed)
-    net = ValueNetwork(game, width=cfg.width, depth=cfg.depth, terminal=cfg.terminal,
-                       share_players=cfg.share_players).to(device=dev, dtype=dtype)
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
-    if data is not None:
-        data = data.to(dev, dtype)
-        if len(data) == 0:
-            data = None
-    start, elapsed, history = 0, 0.0, []
-    hard: tuple[torch.Tensor, ...] | None = None
-    pool: tuple[torch.Tensor, ...] | None = None
-    ckpt = Path(checkpoint) if checkpoint is not None else None
-    if resume:
-        if ckpt is None or not ckpt.exists():
-            raise ValueError(f"`resume` needs an existing checkpoint; got {checkpoint!r}")
-        state = torch.load(ckpt, map_location=dev, weights_only=True)
-        if state.get("config_json") != cfg.to_json() or state.get("game_toml") != game.to_toml():
-            raise ValueError(f"checkpoint {str(ckpt)!r} belongs to another game or config")
-        net.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
-        gen.set_state(state["rng"].cpu())
-        start, elapsed = int(state["step"]), float(state["elapsed_s"])
-        if state.get("hard") is not None:
-            hard = tuple(state["hard"])
-        if state.get("pool") is not None:
-            pool = tuple(state["pool"])
+    with use_threads(cfg.threads):
+        run = _setup(game, cfg, data, checkpoint, resume, device)
+        log = _Log(log_csv, resume)
+        try:
+            if progress is None:
+                progress = sys.stderr.isatty()
+            t0 = time.perf_counter() - run.elapsed
+            stop = cfg.total_steps if stop_at_step is None else min(cfg.total_steps,
+                                                                    int(stop_at_step))
+            _adam_loop(run, stop, log, progress, t0)
+            lbfgs_loss = None
+            if stop == cfg.total_steps and cfg.lbfgs_steps > 0:
+                lbfgs_loss = _polish(run, log, t0)
+            wall = time.perf_counter() - t0
+            run.save(stop, wall)
+        finally:
+            log.close()
+    return TrainResult(network=run.net, config=cfg, game=game, steps=stop, wall_time_s=wall,
+                       history=run.history, lbfgs_loss=lbfgs_loss, device=str(run.dev))
 
-    def snapshot(step: int, wall: float) -> dict[str, Any]:
-        return {"model": net.state_dict(), "optimizer": opt.state_dict(), "step": step,
-                "rng": gen.get_state(), "elapsed_s": wall, "config_json": cfg.to_json(),
-                "game_toml": game.to_toml(), "hard": list(hard) if hard is not None else None,
-                "pool": list(pool) if pool is not None else None}
 
-    log_f = None
-    writer = None
-    if log_csv is not None:
-        log_path = Path(log_csv)
-        new = not (resume and log_path.exists())
-        log_f = log_path.open("w" if new else "a", newline="", encoding="utf-8")
-        writer = csv.DictWriter(log_f, fieldnames=LOG_COLUMNS)
-        if new:
-            writer.writeheader()
-    if progress is None:
-        progress = sys.stderr.isatty()
-    bar = tqdm(total=cfg.total_steps, initial=start, disable=not progress, desc="pinn",
-               file=sys.stderr, dynamic_ncols=True)
-    t0 = time.perf_counter() - elapsed
-    step = start
-    T = game.horizon
-    stop = cfg.total_steps if stop_at_step is None else min(cfg.total_steps, int(stop_at_step))
-    try:
-        for step in range(start, stop):
-            tau_max = horizon_schedule(step, cfg, T)
-            lr = lr_schedule(step, cfg)
-            for group in opt.param_groups:
-                group["lr"] = lr
-            pre = step < cfg.pretrain_steps
-            if (cfg.resample_every and not pre and tau_max > 0
-                    and (step - cfg.pretrain_steps) % cfg.resample_every == 0):
-                hard = _hard_points(net, game, cfg, tau_max, gen, dev, dtype)
-            if (cfg.rollout_every and not pre and tau_max > 0
-                    and (step - cfg.pretrain_steps) % cfg.rollout_every == 0):
-                pool = _rollout_points(net, game, cfg, tau_max, gen, dev, dtype)
-            extra = []
-            if hard is not None and not pre and cfg.resample_every:
-                extra.append((hard, round(cfg.resample_fraction * cfg.batch_size)))
-            if pool is not None and not pre and cfg.rollout_every:
-                extra.append((pool, round(cfg.rollout_fraction * cfg.batch_size)))
-            x1, x2, tau = sample_points(game, cfg.batch_size - sum(k for _, k in extra), tau_max,
-                                        gen, terminal_fraction=cfg.terminal_fraction,
-                                        boundary_fraction=cfg.boundary_fraction,
-                                        boundary_sharpness=cfg.boundary_sharpness,
-                                        device=dev, dtype=dtype)
-            for src, k in extra:
-                pick = torch.randint(0, src[0].shape[0], (k,), generator=gen, device=dev)
-                x1 = torch.cat([x1, src[0][pick]])
-                x2 = torch.cat([x2, src[1][pick]])
-                tau = torch.cat([tau, src[2][pick]])
-            idx = None
-            if data is not None:
-                idx = torch.randint(0, len(data), (min(cfg.data_batch, len(data)),),
-                                    generator=gen, device=dev)
-            terms = _loss_terms(net, game, cfg, x1, x2, tau, data, idx)
-            opt.zero_grad(set_to_none=True)
-            terms["loss"].backward()
-            opt.step()
-            done = step + 1
-            if done % cfg.log_every == 0 or done == cfg.total_steps:
-                row = {"step": done, "phase": "pretrain" if pre else "adam", "lr": lr,
-                       "tau_max": tau_max, "elapsed_s": time.perf_counter() - t0,
-                       **{k: float(v.detach()) for k, v in terms.items()}}
-                history.append(row)
-                if writer is not None:
-                    writer.writerow(row)
-                    log_f.flush()
-                bar.set_postfix(loss=f"{row['loss']:.2e}", tau=f"{tau_max:.2f}")
-            bar.update(1)
-            if ckpt is not None and done % cfg.checkpoint_every == 0:
-                _save_checkpoint(ckpt, snapshot(done, time.perf_counter() - t0))
-        step = stop
-    except KeyboardInterrupt:
-        if ckpt is not None:
-            _save_checkpoint(ckpt, snapshot(step, time.perf_counter() - t0))
-        raise
-    finally:
-        bar.close()
-    lbfgs_loss = None
-    if stop < cfg.total_steps:
-        wall = time.perf_counter() - t0
-        if ckpt is not None:
-            _save_checkpoint(ckpt, snapshot(stop, wall))
-        if log_f is not None:
-            log_f.close()
-        return TrainResult(network=net, config=cfg, game=game, steps=stop, wall_time_s=wall,
-                           history=history, device=str(dev))
-    if cfg.lbfgs_steps > 0:
-        lbfgs_loss = _lbfgs_polish(net, game, cfg, gen, dev, dtype, data)
-        row = {"step": cfg.total_steps, "phase": "lbfgs", "lr": 1.0, "tau_max": T,
-               "elapsed_s": time.perf_counter() - t0, "loss": lbfgs_loss}
-        history.append(row)
-        if writer is not None:
-            writer.writerow(row)
-    wall = time.perf_counter() - t0
-    if ckpt is not None:
-        _save_checkpoint(ckpt, snapshot(cfg.total_steps, wall))
-    if log_f is not None:
-        log_f.close()
-    return TrainResult(network=net, config=cfg, game=game, steps=cfg.total_steps,
-                       wall_time_s=wall, history=history, lbfgs_loss=lbfgs_loss,
-                       device=str(dev))
+def _polish(run: _Run, log: _Log, t0: float) -> float:
+    """The L-BFGS polish after the last Adam step, logged as one ``"lbfgs"`` row."""
+    cfg = run.cfg
+    loss = _lbfgs_polish(run.net, run.game, cfg, run.gen, run.dev, run.dtype, run.data)
+    row = {"step": cfg.total_steps, "phase": "lbfgs", "lr": 1.0, "tau_max": run.game.horizon,
+           "elapsed_s": time.perf_counter() - t0, "loss": loss}
+    run.history.append(row)
+    log.write(row, flush=False)
+    return loss
 
 
 def _lbfgs_polish(net: ValueNetwork, game: Any, cfg: PINNConfig, gen: torch.Generator,

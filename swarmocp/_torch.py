@@ -1,0 +1,200 @@
+"""The torch plumbing shared by :mod:`pinn` and :mod:`nashq`: devices, dtypes, files, threads.
+
+This module imports torch; only the torch-based packages import it (``import
+swarmocp`` never does).
+
+* :func:`resolve_device` / :func:`resolve_dtype` turn config strings into torch
+  objects, with a one-line ``ValueError`` for anything else (CUDA asked for
+  where there is none included).
+* :func:`safe_load` reads a file with ``torch.load(..., weights_only=True)``,
+  which refuses any pickle that would construct arbitrary objects or run code;
+  such a file (and a truncated or foreign one) is a ``ValueError`` naming it.
+* :func:`atomic_save` writes ``torch.save`` archives through
+  :mod:`swarmocp._io`: the file appears whole or not at all.
+* :func:`resolve_threads`, :func:`apply_threads` and :func:`use_threads` choose
+  torch's intra-op thread count deliberately (:data:`THREADS_HELP`).
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ._io import atomic_write_with
+
+__all__ = [
+    "THREADS_HELP",
+    "apply_threads",
+    "atomic_save",
+    "auto_threads",
+    "available_cores",
+    "resolve_device",
+    "resolve_dtype",
+    "resolve_threads",
+    "safe_load",
+    "use_threads",
+]
+
+DTYPES = {"float32": torch.float32, "float64": torch.float64}
+
+#: The thread rule in one sentence, for ``--threads`` help texts and docs.
+THREADS_HELP = ("torch intra-op threads: a positive integer, or 'auto' (default): "
+                "$OMP_NUM_THREADS if set, else 1 on machines with at most 4 usable cores and "
+                "min(cores // 2, 8) on larger ones")
+
+
+# ----------------------------------------------------------------------------- devices
+def resolve_device(device: str | torch.device | None) -> torch.device:
+    """The torch device named by ``device``.
+
+    Parameters
+    ----------
+    device : str, torch.device or None
+        ``"auto"`` or ``None``: CUDA when available, else the CPU; otherwise
+        ``"cpu"``, ``"cuda"``, ``"cuda:N"`` or any name torch accepts.
+
+    Raises
+    ------
+    ValueError
+        For a name torch does not know, or a CUDA device where CUDA is not available.
+    """
+    if device is None or str(device) == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise ValueError(f"`device` must be auto, cpu, cuda or cuda:N; got {device!r}") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"`device` {device!r} requested but CUDA is not available here")
+    return dev
+
+
+def resolve_dtype(dtype: str | torch.dtype) -> torch.dtype:
+    """``"float32"``/``"float64"`` (or those torch dtypes) -> the torch dtype.
+
+    Raises
+    ------
+    ValueError
+        For any other value.
+    """
+    if isinstance(dtype, torch.dtype) and dtype in DTYPES.values():
+        return dtype
+    if isinstance(dtype, str) and dtype in DTYPES:
+        return DTYPES[dtype]
+    raise ValueError(f"`dtype` must be 'float32' or 'float64'; got {dtype!r}")
+
+
+# ----------------------------------------------------------------------------- files
+def safe_load(path: str | Path, map_location: Any = "cpu") -> Any:
+    """``torch.load(path, map_location, weights_only=True)`` with one-line errors.
+
+    Parameters
+    ----------
+    path : str or Path
+    map_location : optional
+        As for :func:`torch.load`.
+
+    Raises
+    ------
+    ValueError
+        If the file does not exist, cannot be read as a torch archive, or holds
+        anything but tensors and plain data (e.g. a pickle that would run code:
+        it is refused, never executed). The message names the file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"file {str(path)!r} does not exist")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # pickle-protocol notices
+            return torch.load(path, map_location=map_location, weights_only=True)
+    except (pickle.UnpicklingError, AttributeError) as exc:
+        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+        why = next((ln for ln in lines if "Unsupported" in ln), lines[0] if lines else
+                   type(exc).__name__).rstrip(".")
+        raise ValueError(f"refusing to load {str(path)!r}: it is not a plain tensor file "
+                         f"(torch.load with weights_only=True rejected it: {why}); swarmocp "
+                         f"files hold only tensors and plain data, and pickles that would run "
+                         f"code are never loaded") from None
+    except (RuntimeError, EOFError, OSError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"cannot read {str(path)!r} as a torch file: {first}") from None
+
+
+def atomic_save(obj: Any, path: str | Path) -> Path:
+    """``torch.save(obj, path)`` atomically (:mod:`swarmocp._io`); return ``path``."""
+    return atomic_write_with(path, lambda tmp: torch.save(obj, tmp))
+
+
+# ----------------------------------------------------------------------------- threads
+def available_cores() -> int:
+    """CPU cores this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def auto_threads(cores: int | None = None) -> int:
+    """The ``"auto"`` thread count for ``cores`` usable cores (default: this machine's).
+
+    ``$OMP_NUM_THREADS``, when set to a positive integer, wins (the user chose).
+    Otherwise 1 on machines with at most 4 cores, where a second busy process
+    makes torch's default of one thread per core oversubscribe the CPU (50
+    PINN steps took 9.3 s instead of 0.16 s with 2 threads on 2 busy cores,
+    issue 18), and ``min(cores // 2, 8)`` beyond: the networks are small, so more
+    intra-op threads gain little, and half the cores stay free for others.
+    """
+    env = os.environ.get("OMP_NUM_THREADS", "").strip()
+    if env.isdigit() and int(env) > 0:
+        return int(env)
+    n = available_cores() if cores is None else int(cores)
+    return 1 if n <= 4 else min(n // 2, 8)
+
+
+def resolve_threads(value: int | str | None) -> int:
+    """The intra-op thread count for a ``threads`` setting.
+
+    Parameters
+    ----------
+    value : int, "auto" or None
+        A positive integer is used as given; ``"auto"`` or ``None`` follows
+        :func:`auto_threads`.
+
+    Raises
+    ------
+    ValueError
+        For anything else.
+    """
+    if value is None or value == "auto":
+        return auto_threads()
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"`threads` must be a positive integer or 'auto'; got {value!r}")
+    return value
+
+
+def apply_threads(value: int | str | None) -> int:
+    """``torch.set_num_threads(resolve_threads(value))``; return the previous count."""
+    n = resolve_threads(value)
+    previous = torch.get_num_threads()
+    if n != previous:
+        torch.set_num_threads(n)
+    return previous
+
+
+@contextmanager
+def use_threads(value: int | str | None) -> Iterator[int]:
+    """Run the block with ``resolve_threads(value)`` intra-op threads, then restore the count."""
+    previous = apply_threads(value)
+    try:
+        yield torch.get_num_threads()
+    finally:
+        if torch.get_num_threads() != previous:
+            torch.set_num_threads(previous)
