@@ -1,5 +1,8 @@
 """Stage-game Nash equilibria: one adapter around ``nashpy.Game`` and a batched solver.
 
+The equilibrium check (:func:`is_equilibrium`) and the batched Lemke-Howson
+solver are the project's shared ones, from :mod:`swarmocp.bimatrix`.
+
 The Nash-Q target needs, at every sampled next state, a Nash equilibrium of
 the bimatrix stage game ``(Q_1(s'), Q_2(s'))`` (paper, Section "Multi-Agent
 RL using Nash Q-Learning"). This module fixes what "the" equilibrium is.
@@ -14,8 +17,10 @@ Methods
     For games where support enumeration is intractable (``sum_k C(n,k)
     C(m,k)`` support pairs: 69 for 4x4, about 6e8 for 16x16): pure equilibria
     first, else the Lemke-Howson path dropping label 0, 1, ... until a
-    verified equilibrium (:func:`nashq.lemke.lemke_howson_batch`; nashpy's own
-    Lemke-Howson fails on float 16x16 games, see that module).
+    verified equilibrium (:func:`swarmocp.bimatrix.lemke_howson_batch`, the
+    project's one batched solver, lexicographic ratio test; nashpy's own
+    Lemke-Howson pivots with integer arithmetic on float data and returned
+    wrong-length vectors, or did not terminate, on float 16x16 games).
 ``"auto"``
     ``"support"`` when there are at most :data:`MAX_SUPPORT_PAIRS` support
     pairs (games up to 6x6), else ``"lemke-howson"``.
@@ -54,7 +59,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .lemke import lemke_howson_batch
+from swarmocp.bimatrix import (
+    EQUILIBRIUM_TOL,
+    expected_payoffs,
+    is_equilibrium,
+    lemke_howson_batch,
+    payoff_scale,
+    regret,
+)
 
 __all__ = [
     "MAX_SUPPORT_PAIRS",
@@ -86,8 +98,9 @@ MAX_SUPPORT_PAIRS = 5000
 SUPPORT_TOL = 1e-12
 #: Relative tolerance for welfare ties in the selection rule.
 WELFARE_TIE = 1e-9
-#: Relative tolerance of the mutual-best-response check (verification, Lemke-Howson).
-BR_TOL = 1e-9
+#: Relative tolerance of the mutual-best-response check (verification, Lemke-Howson):
+#: :func:`swarmocp.bimatrix.is_equilibrium`'s default.
+BR_TOL = EQUILIBRIUM_TOL
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -155,29 +168,9 @@ def _resolve(method: str, n: int, m: int) -> str:
 
 def _regret(A: np.ndarray, B: np.ndarray, s1: np.ndarray, s2: np.ndarray
             ) -> tuple[np.ndarray, np.ndarray]:
-    """Values ``(..., 2)`` and largest regret ``(...)`` of strategy pairs."""
-    r1 = np.einsum("...ij,...j->...i", A, s2)
-    r2 = np.einsum("...ij,...i->...j", B, s1)
-    v1 = np.einsum("...i,...i->...", s1, r1)
-    v2 = np.einsum("...j,...j->...", s2, r2)
-    eps = np.maximum(r1.max(-1) - v1, r2.max(-1) - v2)
-    return np.stack([v1, v2], axis=-1), np.maximum(eps, 0.0)
-
-
-def _scale(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    return 1.0 + np.maximum(np.abs(A).max(axis=(-2, -1)), np.abs(B).max(axis=(-2, -1)))
-
-
-def is_equilibrium(A: np.ndarray, B: np.ndarray, sigma1: np.ndarray, sigma2: np.ndarray, *,
-                   rtol: float = BR_TOL) -> np.ndarray:
-    """Whether ``(sigma1, sigma2)`` are mutual best responses in ``(A, B)`` (batched).
-
-    The regret of each player must be at most ``rtol`` times ``1 + max |payoff|``.
-    """
-    A = np.asarray(A, dtype=float)
-    B = np.asarray(B, dtype=float)
-    _, eps = _regret(A, B, np.asarray(sigma1, float), np.asarray(sigma2, float))
-    return eps <= rtol * _scale(A, B)
+    """Values ``(..., 2)`` and largest regret ``(...)`` of strategy pairs
+    (:func:`swarmocp.bimatrix.expected_payoffs`, :func:`swarmocp.bimatrix.regret`)."""
+    return expected_payoffs(A, B, s1, s2), regret(A, B, s1, s2).max(axis=-1)
 
 
 def _select(values: np.ndarray, found: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -278,7 +271,7 @@ def _support_batch(A: np.ndarray, B: np.ndarray
     # the payoffs decides) are handed to nashpy's own test so the outcome is nashpy's.
     rp = np.matmul(s2, np.swapaxes(A, 1, 2))  # (N, K, n): payoff of each row
     cp = np.matmul(s1, B)  # (N, K, m)
-    margin = BR_TOL * _scale(A, B)[:, None]
+    margin = BR_TOL * payoff_scale(A, B)[:, None]
     gaps = []
     for pay, on in ((rp, on1), (cp, on2)):
         gaps.append(np.where(on, -np.inf, pay).max(-1) - np.where(on, pay, -np.inf).max(-1))
@@ -314,9 +307,9 @@ def _lemke_batch(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
         todo = np.nonzero(~ok)[0]
         if todo.size == 0:
             break
-        a, b, good = lemke_howson_batch(A[todo], B[todo], label)
-        good &= is_equilibrium(A[todo], B[todo], a, b)
-        s1[todo[good]], s2[todo[good]] = a[good], b[good]
+        res = lemke_howson_batch(A[todo], B[todo], label)  # verified: is_equilibrium
+        good = res.ok
+        s1[todo[good]], s2[todo[good]] = res.p[good], res.q[good]
         ok[todo[good]] = True
     return s1, s2, ok
 
@@ -371,14 +364,14 @@ def solve_stage_batch(A: np.ndarray, B: np.ndarray, *, method: str = "auto") -> 
     if method == "support":
         S1, S2, found, values = _support_batch(A, B)
         count = found.sum(axis=0)
-        k = _select(values, found, _scale(A, B))
+        k = _select(values, found, payoff_scale(A, B))
         s1, s2 = S1[k, np.arange(N)].copy(), S2[k, np.arange(N)].copy()
         status[(count > 1) & (count % 2 == 1)] = MULTIPLE
         status[(count > 0) & (count % 2 == 0)] = DEGENERATE
         return _finish(A, B, s1, s2, status, count, method)
     found, values, ii, jj = _pure_batch(A, B)
     count = found.sum(axis=0)
-    k = _select(values, found, _scale(A, B))
+    k = _select(values, found, payoff_scale(A, B))
     s1, s2 = np.zeros((N, n)), np.zeros((N, m))
     s1[np.arange(N), ii[k]] = 1.0
     s2[np.arange(N), jj[k]] = 1.0
@@ -428,7 +421,7 @@ def solve_stage(A: np.ndarray, B: np.ndarray, *, method: str = "auto") -> StageS
             S2 = np.array([e[1] for e in eqs])[:, None, :]
             values, _ = _regret(A[None, None], B[None, None], S1, S2)
             k = int(_select(values, np.ones((len(eqs), 1), dtype=bool),
-                            _scale(A, B)[None])[0])
+                            payoff_scale(A, B)[None])[0])
             s1, s2 = S1[k].copy(), S2[k].copy()
             status[0] = DEGENERATE if len(eqs) % 2 == 0 else (MULTIPLE if len(eqs) > 1
                                                               else UNIQUE)

@@ -10,7 +10,6 @@ pytest.importorskip("nashpy")
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from nashq.lemke import lemke_howson_batch
 from nashq.stage import (
     APPROXIMATE,
     DEGENERATE,
@@ -22,6 +21,7 @@ from nashq.stage import (
     solve_stage,
     solve_stage_batch,
 )
+from swarmocp.bimatrix import lemke_howson_batch
 
 
 def _games(kind: str, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -138,7 +138,8 @@ def test_lemke_howson_batch_labels_and_errors() -> None:
     rng = np.random.default_rng(5)
     A, B = rng.normal(size=(2, 50, 5, 3))
     for label in range(8):
-        s1, s2, ok = lemke_howson_batch(A, B, label)
+        res = lemke_howson_batch(A, B, label)
+        s1, s2, ok = res.p, res.q, res.ok
         assert np.all(ok)
         assert np.all(is_equilibrium(A, B, s1, s2))
     with pytest.raises(ValueError, match="label"):
