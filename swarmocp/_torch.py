@@ -12,7 +12,8 @@ swarmocp`` never does).
 * :func:`atomic_save` writes ``torch.save`` archives through
   :mod:`swarmocp._io`: the file appears whole or not at all.
 * :func:`resolve_threads`, :func:`apply_threads` and :func:`use_threads` choose
-  torch's intra-op thread count deliberately (:data:`THREADS_HELP`).
+  torch's intra-op thread count deliberately (:func:`auto_threads`); the
+  command-line side (``--threads``) is ``swarmocp.cli.train_pinn.parse_threads``.
 """
 
 from __future__ import annotations
@@ -30,7 +31,6 @@ import torch
 from ._io import atomic_write_with
 
 __all__ = [
-    "THREADS_HELP",
     "apply_threads",
     "atomic_save",
     "auto_threads",
@@ -43,11 +43,6 @@ __all__ = [
 ]
 
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
-
-#: The thread rule in one sentence, for ``--threads`` help texts and docs.
-THREADS_HELP = ("torch intra-op threads: a positive integer, or 'auto' (default): "
-                "$OMP_NUM_THREADS if set, else 1 on machines with at most 4 usable cores and "
-                "min(cores // 2, 8) on larger ones")
 
 
 # ----------------------------------------------------------------------------- devices

@@ -63,6 +63,10 @@ def test_resume_reproduces_an_uninterrupted_run(tmp_path: Path) -> None:
     assert len(rows) == 5 and rows[0].startswith("episode,")
     with pytest.raises(ValueError, match="different config"):
         train(game, TINY.replace(lr=0.5), out=tmp_path, resume=True, progress=False)
+    again = train(game, TINY.replace(episodes=5, threads=1), out=tmp_path, resume=True,
+                  progress=False)  # episodes and threads may change on resume
+    assert again.episodes == 5
+    assert not list(tmp_path.glob(".*tmp*"))  # atomic writes leave no temporary files
 
 
 def test_saved_model_loads_as_batch_aware_policy(tmp_path: Path) -> None:

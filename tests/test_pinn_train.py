@@ -103,6 +103,26 @@ def test_resume_continues_exactly(two_region: so.SwarmGame, tmp_path) -> None:
         train(two_region, cfg.replace(seed=1), checkpoint=ckpt, resume=True, progress=False)
 
 
+def test_resume_accepts_another_thread_count_and_pre_threads_checkpoints(
+        two_region: so.SwarmGame, tmp_path) -> None:
+    import json
+
+    from swarmocp._torch import atomic_save, safe_load
+
+    cfg = PINNConfig(steps=20, checkpoint_every=10, **TINY)
+    ckpt = tmp_path / "run.ckpt"
+    train(two_region, cfg, checkpoint=ckpt, progress=False, stop_at_step=10)
+    state = safe_load(ckpt)
+    old = json.loads(state["config_json"])
+    del old["threads"]  # as written before `threads` existed
+    state["config_json"] = json.dumps(old, sort_keys=True)
+    atomic_save(state, ckpt)
+    res = train(two_region, cfg.replace(threads=1), checkpoint=ckpt, resume=True,
+                progress=False)
+    assert res.steps == 20 and [h["step"] for h in res.history] == [20]
+    assert not list(tmp_path.glob(".*tmp*"))  # atomic writes leave no temporary files
+
+
 def test_lbfgs_polish_lowers_the_loss(two_region: so.SwarmGame) -> None:
     cfg = PINNConfig(steps=100, lbfgs_steps=40, lbfgs_batch=256, **TINY)
     res = train(two_region, cfg, progress=False)

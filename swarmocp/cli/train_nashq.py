@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from .common import add_game_options, game_from_args, print_json, require_torch
+from .train_pinn import THREADS_HELP, parse_threads
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -20,7 +21,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="MODEL", help="model directory to write")
     p.add_argument("--episodes", type=int, help="override the config's episodes")
     p.add_argument("--seed", type=int, help="override the config's seed")
-    p.add_argument("--device", help="torch device (default: the config's, cpu)")
+    p.add_argument("--device", help="torch device: cpu, cuda, cuda:N or auto (default: the "
+                   "config's, cpu)")
+    p.add_argument("--threads", type=parse_threads, metavar="N|auto", help=THREADS_HELP)
     p.add_argument("--resume", action="store_true",
                    help="continue from MODEL/checkpoint.pt (same config)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
@@ -31,13 +34,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     require_torch("train-nashq", "nashq")
     from nashq import load_config, train
+    from swarmocp._torch import apply_threads
 
     game = game_from_args(args)
     config = load_config(args.config)
-    changes = {k: getattr(args, k) for k in ("episodes", "seed", "device")
+    changes = {k: getattr(args, k) for k in ("episodes", "seed", "device", "threads")
                if getattr(args, k) is not None}
     if changes:
         config = config.replace(**changes)
+    apply_threads(config.threads)  # for the whole command, saving the model included
     result = train(game, config, out=args.out, resume=args.resume,
                    progress=False if args.no_progress else None)
     last = result.history[-1] if result.history else {}

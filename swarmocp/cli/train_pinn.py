@@ -6,6 +6,26 @@ import argparse
 
 from .common import add_game_options, game_from_args, print_json, require_torch
 
+#: ``--threads`` help (the rule is :func:`swarmocp._torch.auto_threads`; kept here so that
+#: building the parser does not import torch).
+THREADS_HELP = ("torch intra-op CPU threads: N >= 1, or auto = $OMP_NUM_THREADS if set, else 1 "
+                "on machines with at most 4 usable cores and min(cores // 2, 8) on larger ones; "
+                "torch's own default (one per core) oversubscribes a small shared machine "
+                "(default: the config's, auto)")
+
+
+def parse_threads(text: str) -> int | str:
+    """``--threads`` value: ``"auto"`` or a positive integer (argparse ``type``)."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer or auto; got {text!r}")
+    return n
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -23,6 +43,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="MODEL.pt", help="model file to write")
     p.add_argument("--device", default=None,
                    help="auto, cpu, cuda or cuda:N (default: the config's, auto)")
+    p.add_argument("--threads", type=parse_threads, metavar="N|auto", help=THREADS_HELP)
     p.add_argument("--steps", type=int, help="override the config's Adam steps")
     p.add_argument("--seed", type=int, help="override the config's seed")
     p.add_argument("--seeds", metavar="S1,S2,...",
@@ -55,6 +76,7 @@ def _seeds(text: str) -> list[int]:
 def run(args: argparse.Namespace) -> int:
     require_torch("train-pinn", "pinn")
     from pinn import load_config, supervision_from_dataset, train
+    from swarmocp._torch import apply_threads
 
     if args.seeds is not None:
         if args.seed is not None:
@@ -68,11 +90,13 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--validation and --validation-n only apply with --seeds")
     game = game_from_args(args)
     config = load_config(args.config, game)
-    changes = {k: getattr(args, k) for k in ("steps", "seed") if getattr(args, k) is not None}
+    changes = {k: getattr(args, k) for k in ("steps", "seed", "threads")
+               if getattr(args, k) is not None}
     if args.device is not None:
         changes["device"] = args.device
     if changes:
         config = config.replace(**changes)
+    apply_threads(config.threads)  # for the whole command: loading, training, selection, saving
     data = supervision_from_dataset(args.data, game) if args.data else None
     ckpt = args.checkpoint or (args.out + ".ckpt")
     progress = False if args.no_progress else None
