@@ -1,6 +1,6 @@
 """Where a PINN's closed-loop loss comes from, against a certified ground-truth dataset.
 
-Prints, for a saved model and a dataset of certified states (docs/pinn.md, "Hybrid runs"):
+Prints, for a saved model and a dataset of certified states (benchmarks/RESULTS.md):
 mean ``V̂ - V`` with both players on the PINN (two simulator steps), each player on
 the PINN against the other's certified open-loop schedule, the share of wrong
 bang-bang entries along the certified trajectories, ``V_NN - V`` along them, how

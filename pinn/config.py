@@ -260,8 +260,9 @@ def preset(name: str, game: Any = None) -> PINNConfig:
     # Beyond two regions equilibrium play gathers the swarms in a few regions, which
     # uniform samples barely cover: add boundary-biased and on-policy points.
     # The costate term (used only with a dataset) weighs like the value term: it is what
-    # makes the feedback controls match the certified ones (docs/pinn.md, "Hybrid runs").
-    # Step counts are the measured runs of docs/pinn.md: ten regions meet the 0.01
+    # makes the feedback controls match the certified ones
+    # (benchmarks/RESULTS.md, "PINN hybrid runs").
+    # Step counts are the measured runs of benchmarks/RESULTS.md: ten regions meet the 0.01
     # target with a dataset; four regions come to about -0.0045 (the 0.005 target, not
     # robustly: 3 of 5 seeds on 1500 held-out states) with
     # examples/pinn-four-region-hybrid.toml (128 x 4, switching loss, L-BFGS) and 8000

@@ -42,8 +42,8 @@ PACKAGES = ("swarmocp", "pinn", "nashq")
 #: pattern that matches it.
 LAYERS: list[list[str]] = [
     # model data and helpers that import nothing from the project
-    ["swarmocp._io", "swarmocp.graph", "swarmocp.states", "swarmocp.algebra",
-     "swarmocp.configfile", "swarmocp.bimatrix", "swarmocp._torch"],
+    ["swarmocp._io", "swarmocp._version", "swarmocp.graph", "swarmocp.states",
+     "swarmocp.algebra", "swarmocp.configfile", "swarmocp.bimatrix", "swarmocp._torch"],
     # the game value and its presets
     ["swarmocp.game", "swarmocp.cases"],
     # views of one game: CasADi functions, policies, exact flows, export
