@@ -58,19 +58,15 @@ def test_tangent_curvature_sign_by_temperature():
     # random points plus the extreme pairs x = e_i, y = e_j (range of w = 2)
     X = np.vstack([rng.dirichlet(np.full(M, 0.3), size=300), np.eye(M)[[0, 0, 1]]])
     Y = np.vstack([rng.dirichlet(np.full(M, 0.3), size=300), np.eye(M)[[1, 2, 3]]])
+    W = (X - Y)[:, None, None, :]  # (N, 1, 1, M)
+    plus = (V.T[:, None, :] + V.T[None, :, :])[None]  # (1, M-1, M-1, M)
+    minus = (V.T[:, None, :] - V.T[None, :, :])[None]
     smallest = {}
     for alpha in (0.5, 1.0, 5.0, 20.0):
-        worst = np.inf
-        for x, y in zip(X, Y, strict=True):
-            w = x - y
-            # Hessian on the tangent space from the identity (polarization)
-            Q = np.empty((M - 1, M - 1))
-            for i in range(M - 1):
-                for j in range(M - 1):
-                    Q[i, j] = 0.25 * (boltzmann_quadratic_form(alpha, w, V[:, i] + V[:, j])
-                                      - boltzmann_quadratic_form(alpha, w, V[:, i] - V[:, j]))
-            worst = min(worst, float(np.linalg.eigvalsh(Q)[0]))
-        smallest[alpha] = worst
+        # the tangent Hessians from the identity (polarization), (N, M-1, M-1)
+        Q = 0.25 * (boltzmann_quadratic_form(alpha, W, plus)
+                    - boltzmann_quadratic_form(alpha, W, minus))
+        smallest[alpha] = float(np.linalg.eigvalsh(Q)[:, 0].min())
     assert smallest[0.5] >= -1e-12 and smallest[1.0] >= -1e-12
     assert smallest[5.0] < -0.1 and smallest[20.0] < -1.0
     ok, worst = convexity_certified(5.0, np.eye(M), np.full((1, M), 0.25))

@@ -183,6 +183,7 @@ def _arc_violation(game: SwarmGame, times: np.ndarray, u: np.ndarray, lam_end: n
     frac = np.concatenate([np.arange(n) for n in n0])
     wd = h[arc] / n0[arc]
     ta = wd * frac
+    live = np.broadcast_to(span > 0, (arc.size, span.size)).copy()  # edges still open
     total = 0.0
     for _ in range(_MAX_DEPTH):
         lam_a = np.einsum("nij,nj->ni", expm_batch(AT[arc] * ta[:, None, None]), lam_end[arc])
@@ -197,28 +198,33 @@ def _arc_violation(game: SwarmGame, times: np.ndarray, u: np.ndarray, lam_end: n
             low += np.minimum(ck, 0.0)
             high += np.maximum(ck, 0.0)
         rem = (2.0 * rates[arc] * wd) ** (order + 1) * crange / math.factorial(order + 1)
-        low -= (rem[:, None] + eps)
+        low -= rem[:, None] + eps
         high += rem[:, None] + eps
-        low = np.where(span > 0, low, np.inf)
-        contrib = wd * (np.maximum(0.0, -low) * span).sum(axis=1)
-        certain = np.all((low >= 0) | (high < 0), axis=1)
-        done = (contrib <= np.maximum(_LEAF, 4.0 * wd * eps * span_sum)) | certain
-        total += float(contrib[done].sum())
-        keep = ~done
+        part = wd[:, None] * np.maximum(0.0, -low) * span  # (n, E) violation bounds
+        # an edge is settled on an interval when no violation is possible or it is certain
+        certain = live & (high < 0)
+        total += float(part[certain].sum())
+        live &= (low < 0) & ~certain
+        contrib = np.where(live, part, 0.0).sum(axis=1)
+        leaf = live.any(axis=1) & (contrib <= np.maximum(_LEAF, 4.0 * wd * eps * span_sum))
+        total += float(contrib[leaf].sum())
+        live[leaf] = False
+        keep = live.any(axis=1)
         if not np.any(keep):
             return total
         if np.count_nonzero(keep) > _MAX_INTERVALS:
             return total + float(contrib[keep].sum())
-        arc, ta, wd = arc[keep], ta[keep], 0.5 * wd[keep]
+        arc, ta, wd, live = arc[keep], ta[keep], 0.5 * wd[keep], live[keep]
         arc = np.concatenate([arc, arc])
         ta = np.concatenate([ta, ta + wd])
         wd = np.concatenate([wd, wd])
+        live = np.concatenate([live, live])
     # depth exhausted: the last level's bounds (each interval at most its parent's bound)
     lam_a = np.einsum("nij,nj->ni", expm_batch(AT[arc] * ta[:, None, None]), lam_end[arc])
     f = sign[arc] * (lam_a @ D)
     lip = (2.0 * rates[arc] * crange * wd)[:, None]
-    low = np.where(span > 0, f - lip - eps, np.inf)
-    return total + float((wd * (np.maximum(0.0, -low) * span).sum(axis=1)).sum())
+    part = wd[:, None] * np.maximum(0.0, -(f - lip - eps)) * span
+    return total + float(part[live].sum())
 
 
 def _certify_control(game: SwarmGame, c: np.ndarray, x0: np.ndarray, times: np.ndarray,
