@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -21,7 +22,7 @@ __all__ = ["CLIError", "build_parser", "entry_point", "main"]
 #: Subcommand modules, in ``--help`` order. Optional-dependency commands
 #: import torch and friends inside ``run`` only.
 COMMANDS = ("cases", "show", "export", "solve", "dataset", "train_pinn", "train_nashq", "validate",
-            "reproduce")
+            "reproduce", "audit")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -55,6 +56,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.print_help()
             return 0
         return int(args.func(args) or 0)
+    except BrokenPipeError:
+        return _broken_pipe()
     except CLIError as exc:
         print(f"swarmocp: error: {exc}", file=sys.stderr)
         return 2
@@ -66,5 +69,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def _broken_pipe() -> int:
+    """The reader of stdout went away (``swarmocp show | head``): stop quietly, exit 0.
+
+    stdout is pointed at /dev/null so the interpreter's final flush cannot fail again.
+    """
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
+    return 0
+
+
 def entry_point() -> None:
-    raise SystemExit(main())
+    code = main()
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        code = _broken_pipe()
+    raise SystemExit(code)
