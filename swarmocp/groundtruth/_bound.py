@@ -176,7 +176,15 @@ def _arc_violation(game: SwarmGame, times: np.ndarray, u: np.ndarray, lam_end: n
     eps = 1e-14 * max(crange, 1e-300)  # rounding of the computed f
     span_sum = float(span.sum())
     order = 12
-    fact = np.array([math.factorial(k) for k in range(order + 1)], dtype=float)
+    # per arc, G[k, j] = A_k^j D / j!, so that lam . G[k, j] = D^T (A_k^T)^j lam / j!: the
+    # Taylor coefficients of every f_e in one product
+    A = AT.transpose(0, 2, 1)
+    G = np.empty((K, order + 1, AT.shape[1], D.shape[1]))
+    G[:, 0] = D
+    for j in range(1, order + 1):
+        G[:, j] = A @ G[:, j - 1] / j
+    G = G.transpose(0, 2, 1, 3).reshape(K, AT.shape[1], -1)  # (K, M, (order+1) E)
+    orders = np.arange(order + 1)
     # initial intervals: 2 r delta <= 1/4 on every arc
     n0 = np.maximum(1, np.ceil(8.0 * rates * h)).astype(int)
     arc = np.repeat(np.arange(K), n0)
@@ -187,16 +195,10 @@ def _arc_violation(game: SwarmGame, times: np.ndarray, u: np.ndarray, lam_end: n
     total = 0.0
     for _ in range(_MAX_DEPTH):
         lam_a = np.einsum("nij,nj->ni", expm_batch(AT[arc] * ta[:, None, None]), lam_end[arc])
-        low = sign[arc] * (lam_a @ D)
-        high = low.copy()
-        v = lam_a
-        pw = np.ones_like(wd)
-        for k in range(1, order + 1):
-            v = np.einsum("nij,nj->ni", AT[arc], v)
-            pw = pw * wd
-            ck = sign[arc] * (v @ D) * (pw / fact[k])[:, None]
-            low += np.minimum(ck, 0.0)
-            high += np.maximum(ck, 0.0)
+        coef = np.einsum("nm,nmq->nq", lam_a, G[arc]).reshape(arc.size, order + 1, -1)
+        coef *= sign[arc][:, None, :] * (wd[:, None] ** orders)[:, :, None]
+        low = coef[:, 0] + np.minimum(coef[:, 1:], 0.0).sum(axis=1)
+        high = coef[:, 0] + np.maximum(coef[:, 1:], 0.0).sum(axis=1)
         rem = (2.0 * rates[arc] * wd) ** (order + 1) * crange / math.factorial(order + 1)
         low -= rem[:, None] + eps
         high += rem[:, None] + eps
@@ -395,7 +397,8 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
                         *, weights: np.ndarray | None = None, lower: float | None = None,
                         candidate_state: np.ndarray | None = None, tol: float = 1e-5,
                         max_cuts: int = 400, max_seconds: float = 20.0, n_random: int | None = None,
-                        direction: str = "gradient", seed: int = 0) -> BoundResult:
+                        direction: str = "gradient", cuts_per_round: int | None = None,
+                        seed: int = 0) -> BoundResult:
     """A proved upper bound on a best response by outer polytopes of the reachable set.
 
     Builds ``P = simplex ∩ {x : c_k . x <= h(c_k)}`` in coordinates of the simplex's
@@ -432,6 +435,11 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
     direction : {"gradient", "normal"}
         Refinement cut at ``v*``: ``grad phi(v*)`` projected to the tangent space, or the
         normal ``v* - xbar`` (``xbar`` the mean of the reachable cut points).
+    cuts_per_round : int, optional
+        Refinement cuts per vertex enumeration: at the maximizing vertex, then at the next
+        best vertices not yet cut off whose payoff still exceeds ``reference + tol``
+        (default ``M - 1``, the polytope's dimension; enumeration dominates the cost in
+        high dimension, and one enumeration then serves several cuts).
     seed : int
 
     Returns
@@ -470,6 +478,8 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
     max_seconds = _check_positive(max_seconds, "max_seconds")
     max_cuts = _check_int(max_cuts, "max_cuts", 1)
     n_random = M if n_random is None else _check_int(n_random, "n_random", 0)
+    per_round = (max(1, M - 1) if cuts_per_round is None
+                 else _check_int(cuts_per_round, "cuts_per_round", 1))
     if direction not in ("gradient", "normal"):
         raise ValueError(f"`direction` must be 'gradient' or 'normal'; got {direction!r}")
     alpha = game.alpha
@@ -568,6 +578,7 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
         if time.perf_counter() - t_start > max_seconds:
             reason = f"time budget reached ({max_seconds:g} s)"
             break
+        n_before = len(A_rows)
         x_star = Xv[top]
         z_star = Zv[top]
         if direction == "gradient":
@@ -584,6 +595,19 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
             if sv is None or cut_depth <= 1e-13:
                 reason = "stalled: the cut at the maximizing vertex does not remove it"
                 break
+        # further cuts this round at the next-best vertices that the new cuts leave and
+        # that still matter (one vertex enumeration serves them all)
+        extra = 0
+        for k in np.argsort(-vals, kind="stable")[1:]:
+            if extra >= per_round - 1 or state["cuts"] >= max_cuts:
+                break
+            if vals[k] - ref <= tol:
+                break
+            if np.any(np.array(A_rows[n_before:]) @ Zv[k] - np.array(b_rows[n_before:]) > 0):
+                continue  # already cut off this round
+            add_cut(grad(Xv[k]) if direction == "gradient"
+                    else Xv[k] - np.mean(points, axis=0))
+            extra += 1
     seconds = time.perf_counter() - t_start
     if not convex:
         upper = math.inf
