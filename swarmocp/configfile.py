@@ -38,6 +38,9 @@ def read_config_spec(spec: str | Path, presets: Sequence[str]
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ValueError(f"cannot read config file {source!r}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{source}: not a TOML text file (byte {exc.start} is not UTF-8)"
+                         ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{source}: malformed TOML: {exc}") from None
     base = data.pop("preset", None)

@@ -3,18 +3,36 @@
 from __future__ import annotations
 
 import json
+import os
+import re
+import shutil
+import tempfile
 from pathlib import Path
 
 import casadi as ca
 
+from ._io import atomic_path, atomic_write_text
 from .game import SwarmGame
 from .symbolic import build_functions, symbolic
 
-__all__ = ["export_model"]
+__all__ = ["MANIFEST_VERSION", "c_prefix", "export_model"]
+
+#: Version of ``manifest.json`` (docs/outputs.md).
+MANIFEST_VERSION = 1
 
 
 def _c_name(game: SwarmGame) -> str:
-    return "".join(c if c.isalnum() else "_" for c in game.name)
+    return "".join(c if c.isascii() and c.isalnum() else "_" for c in game.name)
+
+
+def c_prefix(game: SwarmGame) -> str:
+    """The C symbol prefix of the game's functions; ValueError if it is not a C identifier."""
+    name = _c_name(game)
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+        raise ValueError(f"game name {game.name!r} gives the C prefix {name!r}, which is not a "
+                         "C identifier (it must start with a letter or _); rename the game "
+                         "(`name` in the game file)")
+    return name
 
 
 def export_model(game: SwarmGame, out_dir: str | Path) -> dict[str, object]:
@@ -36,23 +54,41 @@ def export_model(game: SwarmGame, out_dir: str | Path) -> dict[str, object]:
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {str(out)!r} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+    base = c_prefix(game)  # before anything is created
     model = symbolic(game)
-    prefix = _c_name(game) + "_"
-    cname = f"{_c_name(game)}_model"
-    cg = ca.CodeGenerator(f"{cname}.c", {"with_header": True})
+    prefix = base + "_"
+    cname = f"{base}_model"
     prefixed = build_functions(game, prefix)
-    manifest: dict[str, object] = {"game": game.name, "c_source": f"{cname}.c",
-                                   "c_prefix": prefix, "functions": {}}
-    for name, fn in model.functions.items():
-        fn.save(str(out / f"{name}.casadi"))
-        cg.add(prefixed[name])
-        manifest["functions"][name] = {  # type: ignore[index]
-            "c_symbol": prefix + name,
-            "inputs": {fn.name_in(i): list(fn.size_in(i)) for i in range(fn.n_in())},
-            "outputs": {fn.name_out(i): list(fn.size_out(i)) for i in range(fn.n_out())},
-        }
-    cg.generate(str(out) + "/")
-    (out / "game.toml").write_text(game.to_toml(), encoding="utf-8")
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+    from . import __version__
+
+    manifest: dict[str, object] = {"version": MANIFEST_VERSION, "swarmocp_version": __version__,
+                                   "game": game.name, "c_source": f"{cname}.c",
+                                   "c_header": f"{cname}.h", "c_prefix": prefix,
+                                   "functions": {}}
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        cg = ca.CodeGenerator(f"{cname}.c", {"with_header": True})
+        for name, fn in model.functions.items():
+            with atomic_path(out / f"{name}.casadi") as tmp:
+                fn.save(str(tmp))
+            cg.add(prefixed[name])
+            manifest["functions"][name] = {  # type: ignore[index]
+                "c_symbol": prefix + name,
+                "inputs": {fn.name_in(i): list(fn.size_in(i)) for i in range(fn.n_in())},
+                "outputs": {fn.name_out(i): list(fn.size_out(i)) for i in range(fn.n_out())},
+            }
+        tmpdir = Path(tempfile.mkdtemp(prefix=".export-", dir=out))
+        try:
+            cg.generate(str(tmpdir) + "/")
+            for f in sorted(tmpdir.iterdir()):
+                os.replace(f, out / f.name)
+        finally:
+            shutil.rmtree(tmpdir, ignore_errors=True)
+        atomic_write_text(out / "game.toml", game.to_toml())
+        atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=2) + "\n")
+    except BaseException:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
     return manifest

@@ -113,6 +113,9 @@ class SwarmGame:
             text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise ValueError(f"cannot read game file {str(path)!r}: {exc.strerror}") from None
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{path}: not a TOML text file (byte {exc.start} is not UTF-8)"
+                             ) from None
         return cls.from_toml_string(text, source=str(path))
 
     @classmethod
@@ -147,12 +150,27 @@ class SwarmGame:
         if not isinstance(edges_raw, list) or not edges_raw:
             raise ValueError(f"{source}: `graph.edges` must be a non-empty list of [from, to] "
                              f"pairs; got {edges_raw!r}")
+        if n < 2:
+            raise ValueError(f"{source}: `graph.vertices` must be at least 2; got {n}")
         edges = []
+        seen: dict[tuple[int, int], int] = {}
         for k, pair in enumerate(edges_raw):
             if (not isinstance(pair, list) or len(pair) != 2
                     or not all(isinstance(v, int) and not isinstance(v, bool) for v in pair)):
-                raise ValueError(f"{source}: `graph.edges[{k}]` must be a pair of integer "
-                                 f"vertices [from, to]; got {pair!r}")
+                raise ValueError(f"{source}: `graph.edges` entry {k + 1} must be a pair of "
+                                 f"integer vertices [from, to]; got {pair!r}")
+            # Game files number vertices and edges from 1: so do their messages.
+            for v in pair:
+                if not 1 <= v <= n:
+                    raise ValueError(f"{source}: edge {k + 1} {pair}: vertex {v} is out of "
+                                     f"range 1..{n}")
+            if pair[0] == pair[1]:
+                raise ValueError(f"{source}: edge {k + 1} {pair} is a self-loop; edges must "
+                                 "join distinct vertices")
+            if tuple(pair) in seen:
+                raise ValueError(f"{source}: edge {k + 1} {pair} duplicates edge "
+                                 f"{seen[tuple(pair)]}")
+            seen[tuple(pair)] = k + 1
             edges.append((pair[0] - 1, pair[1] - 1))
         bounds = {}
         for key in ("u_min", "u_max"):
@@ -164,13 +182,33 @@ class SwarmGame:
                 if not ok:
                     raise ValueError(f"{source}: `graph.{key}` must be a number or a list of "
                                      f"numbers; got {v!r}")
+                values = [v] * len(edges) if not isinstance(v, list) else v
+                if len(values) != len(edges):
+                    raise ValueError(f"{source}: `graph.{key}` must be a number or a list of "
+                                     f"one bound per edge ({len(edges)}); got {len(values)} "
+                                     "values")
+                for e, b in enumerate(values):
+                    if not (math.isfinite(b) and b >= 0):
+                        raise ValueError(f"{source}: `graph.{key}` of edge {e + 1} "
+                                         f"{list(edges_raw[e])} must be a finite number >= 0; "
+                                         f"got {b}")
                 bounds[key] = v
+        lo = bounds.get("u_min", 0.0)
+        hi = bounds.get("u_max", 1.0)
+        for e in range(len(edges)):
+            a = lo[e] if isinstance(lo, list) else lo
+            b = hi[e] if isinstance(hi, list) else hi
+            if a > b:
+                raise ValueError(f"{source}: edge {e + 1} {list(edges_raw[e])}: u_min > u_max "
+                                 f"({a} > {b})")
         kwargs: dict[str, Any] = {}
         for key in ("horizon", "alpha"):
             if key in data:
                 v = data[key]
                 if isinstance(v, bool) or not isinstance(v, int | float):
                     raise ValueError(f"{source}: `{key}` must be a number; got {v!r}")
+                if not (math.isfinite(v) and v > 0):
+                    raise ValueError(f"{source}: `{key}` must be a finite number > 0; got {v}")
                 kwargs[key] = float(v)
         if "name" in data:
             if not isinstance(data["name"], str):
@@ -179,9 +217,8 @@ class SwarmGame:
         try:
             g = Graph.from_edges(n, edges, **bounds)
             return cls(graph=g, **kwargs)
-        except (ValueError, TypeError) as exc:
-            raise ValueError(f"{source}: {exc} (vertices in game files are numbered from 1)"
-                             ) from None
+        except (ValueError, TypeError) as exc:  # checked above in the file's terms; a fallback
+            raise ValueError(f"{source}: {exc}") from None
 
     def to_toml(self) -> str:
         """The game in the TOML format :meth:`from_toml_string` reads (round-trips exactly)."""

@@ -57,8 +57,10 @@ def test_show_game_file(capsys):
     (["show"], "give --case NAME or --game FILE.toml"),
     (["show", "--case", "nope"], "invalid choice: 'nope'"),
     (["show", "--game", "/nonexistent/g.toml"], "cannot read game file"),
-    (["show", "--case", "two-region", "--alpha", "-1"], "`alpha` must be a finite number > 0"),
-    (["show", "--case", "two-region", "--horizon", "nan"], "`horizon` must be a finite number > 0"),
+    (["show", "--case", "two-region", "--alpha", "-1"],
+     "argument --alpha: must be a finite number > 0; got -1"),
+    (["show", "--case", "two-region", "--horizon", "nan"],
+     "argument --horizon: must be a finite number > 0; got nan"),
     (["frobnicate"], "invalid choice: 'frobnicate'"),
 ])
 def test_bad_input_exits_2_with_one_line(argv, pattern, capsys):
@@ -74,7 +76,8 @@ def test_console_script_subprocess_no_traceback(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "swarmocp", "show", "--game", str(bad)],
                           capture_output=True, text=True, check=False)
     assert proc.returncode == 2
-    assert "self-loop" in proc.stderr and "Traceback" not in proc.stderr
+    assert f"{bad}: edge 1 [1, 1] is a self-loop" in proc.stderr
+    assert "Traceback" not in proc.stderr
 
 
 def test_export_writes_functions(tmp_path, capsys):

@@ -166,12 +166,12 @@ def test_plain_h5py_reading(tmp_path):
 
 
 def test_non_selected_equilibria_are_stored_and_resimulate(tmp_path):
-    """Format 2 keeps the other certified pure equilibria of a sample, exactly."""
+    """Formats >= 2 keep the other certified pure equilibria of a sample, exactly."""
     game = so.get_case("four-region")
     out = tmp_path / "alt.h5"
     generate_dataset(game, out, n=12, seed=3, workers=1, progress=False)
     ds = load_dataset(out)
-    assert ds.meta["format_version"] == 2
+    assert ds.meta["format_version"] == 3
     summary = ds.summary()
     assert summary["alternatives"] == ds.n_alternatives
     assert summary["samples_with_alternatives"] == len(set(ds.alternatives["sample"].tolist()))

@@ -38,16 +38,17 @@ BASE = 'name = "g"\nhorizon = 2.5\nalpha = 1.0\n[graph]\nvertices = 3\nedges = [
 @pytest.mark.parametrize(("text", "pattern"), [
     ("horizon = = 2", r"malformed TOML"),
     (BASE.replace("vertices = 3", 'vertices = "3"'), r"`graph.vertices` must be an integer"),
-    (BASE.replace("[[1, 2], [2, 3]]", "[[1, 2], [2]]"), r"`graph.edges\[1\]` must be a pair"),
+    (BASE.replace("[[1, 2], [2, 3]]", "[[1, 2], [2]]"), r"`graph.edges` entry 2 must be a pair"),
     (BASE.replace("[[1, 2], [2, 3]]", "[]"), r"`graph.edges` must be a non-empty list"),
     (BASE.replace("horizon = 2.5", 'horizon = "long"'), r"`horizon` must be a number"),
     (BASE.replace("horizon = 2.5", "horizon = -1"), r"`horizon` must be a finite number > 0"),
-    (BASE + "u_max = [1, 2, 3]\n", r"`u_max` must be a number or a list of one bound per edge"),
+    (BASE + "u_max = [1, 2, 3]\n",
+     r"`graph.u_max` must be a number or a list of one bound per edge \(2\); got 3"),
     (BASE + 'u_min = "low"\n', r"`graph.u_min` must be a number or a list of numbers"),
     (BASE + "colour = 1\n", r"unknown key\(s\) in \[graph\]: \['colour'\]"),
     ("speed = 1\n" + BASE, r"unknown key\(s\) \['speed'\]"),
     ('name = "g"\n', r"missing table `\[graph\]`"),
-    (BASE.replace("[2, 3]", "[2, 4]"), r"vertex 3 out of range .*numbered from 1"),
+    (BASE.replace("[2, 3]", "[2, 4]"), r"edge 2 \[2, 4\]: vertex 4 is out of range 1\.\.3$"),
     (BASE.replace("[2, 3]", "[2, 2]"), r"self-loop"),
 ])
 def test_malformed_toml_names_the_key(text, pattern):

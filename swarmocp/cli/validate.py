@@ -4,8 +4,24 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
-from .common import print_json
+from .common import (
+    CLIError,
+    check_output_dir,
+    nonneg_int,
+    positive_float,
+    positive_int,
+    print_json,
+)
+
+
+def _threads_type():
+    try:  # the train-pinn owner's parser: "auto" or a positive integer
+        from .train_pinn import parse_threads
+    except ImportError:  # pragma: no cover - kept working if it moves
+        return positive_int
+    return parse_threads
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -20,11 +36,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--open-loop", action="store_true",
                    help="also replay the certified open-loop equilibria through the simulator")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("--dt", type=float, default=0.005, help="simulator step (default 0.005)")
-    p.add_argument("--n-states", type=int, help="use the first N certified states (default all)")
-    p.add_argument("--n-gap", type=int, help="Nash gaps on the first N of them (default all)")
-    p.add_argument("--n-guided", type=int, default=20,
+    p.add_argument("--dt", type=positive_float, default=0.005,
+                   help="simulator step (default 0.005)")
+    p.add_argument("--n-states", type=positive_int,
+                   help="use the first N certified states (default all)")
+    p.add_argument("--n-gap", type=nonneg_int,
+                   help="Nash gaps on the first N of them (default all)")
+    p.add_argument("--n-guided", type=nonneg_int, default=20,
                    help="trajectories in the policy-guided BVP study (default 20)")
+    p.add_argument("--threads", type=_threads_type(), metavar="N|auto",
+                   help="torch intra-op threads for the PINN / Nash-DQN models (default auto: "
+                   "1 on machines with at most 4 cores)")
     p.add_argument("--json", action="store_true", help="print metrics.json to stdout")
     p.set_defaults(func=run)
 
@@ -43,22 +65,70 @@ def load_methods(pinn: str | None, nashq: str | None) -> dict:
     return methods
 
 
+def _check_inputs(args: argparse.Namespace) -> None:
+    """Every path checked before anything is loaded or computed."""
+    check_output_dir(args.out, "--out")
+    if not Path(args.data).is_file():
+        raise CLIError(f"--data {args.data!r}: no such file")
+    if args.pinn is not None and not Path(args.pinn).is_file():
+        raise CLIError(f"--pinn {args.pinn!r}: no such model file")
+    if args.nashq is not None and not Path(args.nashq).exists():
+        raise CLIError(f"--nashq {args.nashq!r}: no such model")
+
+
 def run(args: argparse.Namespace) -> int:
     from ..dataset import load_dataset
     from ..report import validate
+    from .common import cleanup_new_dir
 
+    _check_inputs(args)
+    if args.pinn or args.nashq or args.threads is not None:
+        from .common import require_torch
+
+        require_torch("validate --pinn/--nashq/--threads", "pinn")
+        from .._torch import apply_threads
+
+        apply_threads(args.threads)
     ds = load_dataset(args.data)
+    missing = int(ds.n - ds.done.sum())
+    if missing:
+        print(f"swarmocp: warning: {args.data} is incomplete: {missing} of {ds.n} samples were "
+              "never solved (rerun its `swarmocp dataset` command to finish it); validating "
+              "against the solved ones", file=sys.stderr)
     methods = load_methods(args.pinn, args.nashq)
     for name, m in methods.items():
         g = getattr(m, "game", None)
         if g is not None and (g.graph != ds.game.graph or g.horizon != ds.game.horizon):
             raise ValueError(f"the {name} model was trained for game {g.name!r}, which differs "
                              f"from the dataset's {ds.game.name!r}")
-    metrics = validate(ds, methods, args.out, dt=args.dt, n_states=args.n_states,
-                       n_gap=args.n_gap, n_guided=args.n_guided, open_loop_replay=args.open_loop)
+    with cleanup_new_dir(args.out):
+        metrics = validate(ds, methods, args.out, dt=args.dt, n_states=args.n_states,
+                           n_gap=args.n_gap, n_guided=args.n_guided,
+                           open_loop_replay=args.open_loop)
     if args.json:
         print_json(metrics)
     else:
-        print(f"wrote {args.out}/report.html, report.md, metrics.json, per_state.csv",
-              file=sys.stdout)
+        print(headline(metrics, args.out))
     return 0
+
+
+def headline(metrics: dict, out: str) -> str:
+    """The report's headline numbers for the terminal."""
+    gt = metrics["ground_truth"]
+
+    def f(v, spec=".4f"):
+        return "n/a" if v is None else format(v, spec)
+
+    certs = ", ".join(f"{k} {v}" for k, v in sorted(gt.get("certificates", {}).items()))
+    lines = [f"{metrics['case']}: {gt['states_used']} certified states used ({certs}); ground "
+             f"truth mean payoffs {f(gt['mean_payoffs'][0])}, {f(gt['mean_payoffs'][1])}"]
+    if gt.get("not_solved"):
+        lines.append(f"warning: dataset incomplete, {gt['not_solved']} of {gt['n']} samples "
+                     "never solved")
+    for name, m in metrics["methods"].items():
+        gap = m["payoff_gap"]
+        lines.append(f"  {name}: mean V̂ - V = {f(gap[0])}, {f(gap[1])}; Nash gap mean "
+                     f"{f(m['nash_gap_mean'], '.2e')}, max {f(m['nash_gap_max'], '.2e')} "
+                     f"(n={m['nash_gap_n']})")
+    lines.append(f"wrote {out}/report.html, report.md, metrics.json, per_state.csv")
+    return "\n".join(lines)

@@ -13,7 +13,6 @@ in ``docs/dataset.md``.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,15 +20,18 @@ from typing import Any
 import h5py
 import numpy as np
 
+from .._io import atomic_path
 from ..game import SwarmGame
 from ..groundtruth import Status
 from ..policy import OpenLoopSchedule
 
-__all__ = ["ALTERNATIVE_FIELDS", "FORMAT_NAME", "FORMAT_VERSION", "GroundTruthDataset",
+__all__ = ["ALTERNATIVE_FIELDS", "FORMAT_NAME", "FORMAT_VERSION", "UNAUDITED", "GroundTruthDataset",
            "load_dataset", "read_meta", "write_dataset"]
 
 FORMAT_NAME = "swarmocp-ground-truth"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
+#: ``certificate`` of the samples of files written before format 3 (no audit recorded).
+UNAUDITED = "unaudited"
 #: Per-equilibrium fields of ``alternatives/`` (besides ``sample`` and the schedules).
 ALTERNATIVE_FIELDS = ("payoffs", "nash_gap", "x1", "x2", "lam1", "lam2", "u1", "u2")
 #: Per-sample fields that vary between runs (timings); excluded when comparing datasets.
@@ -52,6 +54,12 @@ class GroundTruthDataset:
     ``x1, x2, lam1, lam2, u1, u2`` shaped like the selected ones, and the
     exact schedules (:meth:`alternative_schedule`). Files of format version 1
     have none.
+
+    ``nash_gap_bound`` (a proved upper bound on the Nash gap, NaN where there is
+    none) and ``certificate`` (``"proved"``, ``"searched"`` or ``"none"``) come
+    from the solver since format 3; earlier files load with NaN and
+    ``"unaudited"`` for every finished sample. ``path`` is the file it was
+    loaded from (``None`` if built in memory).
     """
 
     meta: dict[str, Any]
@@ -78,8 +86,18 @@ class GroundTruthDataset:
     schedule_times: np.ndarray
     schedule_u1: np.ndarray
     schedule_u2: np.ndarray
+    nash_gap_bound: np.ndarray | None = None
+    certificate: np.ndarray | None = None
     points: dict[str, np.ndarray] = field(default_factory=dict)
     alternatives: dict[str, np.ndarray] = field(default_factory=dict)
+    path: str | None = None
+
+    def __post_init__(self) -> None:
+        n = int(self.x1_0.shape[0])
+        if self.nash_gap_bound is None:
+            self.nash_gap_bound = np.full(n, np.nan)
+        if self.certificate is None:
+            self.certificate = np.where(self.done, UNAUDITED, "").astype(object)
 
     @property
     def n(self) -> int:
@@ -132,7 +150,7 @@ class GroundTruthDataset:
         diffs = [k for k in ("game_toml", "sampler", "seed", "n", "grid_intervals", "options")
                  if self.meta.get(k) != other.meta.get(k)]
         for name in self.__dataclass_fields__:
-            if name in ("meta", "points", "alternatives") or name in ignore:
+            if name in ("meta", "points", "alternatives", "path") or name in ignore:
                 continue
             a, b = getattr(self, name), getattr(other, name)
             if a.shape != b.shape or not np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
@@ -152,12 +170,18 @@ class GroundTruthDataset:
         cert = done & self.certified
         failed: dict[str, int] = {}
         for s in self.status[done & ~self.certified]:
-            name = Status(int(s)).name
+            name = Status(int(s)).name.lower()
             failed[name] = failed.get(name, 0) + 1
+        certificates: dict[str, int] = {}
+        for c in self.certificate[cert]:
+            certificates[str(c)] = certificates.get(str(c), 0) + 1
         times = self.solve_time_s[done]
         return {
             "n": int(self.n),
             "done": int(done.sum()),
+            "not_solved": int(self.n - done.sum()),
+            "complete": bool(done.all()),
+            "format_version": int(self.meta.get("format_version", 1)),
             "succeeded": int((done & self.success).sum()),
             "certified": int(cert.sum()),
             "failed_by_status": failed,
@@ -167,6 +191,7 @@ class GroundTruthDataset:
             "alternatives": self.n_alternatives,
             "samples_with_alternatives": int(np.unique(self.alternatives.get(
                 "sample", np.zeros(0, np.int64))).size),
+            "certificates": certificates,
         }
 
 
@@ -193,10 +218,8 @@ def _points_table(d: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 def write_dataset(path: str | Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
     """Write the whole dataset to ``path`` atomically (temporary file + rename)."""
-    path = Path(path)
-    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
     str_dt = h5py.string_dtype()
-    try:
+    with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as f:
             for k, v in meta.items():
                 f.attrs[k] = json.dumps(v) if isinstance(v, dict | list) else v
@@ -208,6 +231,9 @@ def write_dataset(path: str | Path, meta: dict[str, Any], arrays: dict[str, np.n
                 s.create_dataset(k, data=arrays[k])
             s.create_dataset("message", data=arrays["message"].astype(object), dtype=str_dt)
             s.create_dataset("equilibrium", data=arrays["equilibrium"].astype(object),
+                             dtype=str_dt)
+            s.create_dataset("nash_gap_bound", data=arrays["nash_gap_bound"])
+            s.create_dataset("certificate", data=arrays["certificate"].astype(object),
                              dtype=str_dt)
             tr = f.create_group("trajectories")
             tr.create_dataset("t", data=arrays["t"])
@@ -230,10 +256,6 @@ def write_dataset(path: str | Path, meta: dict[str, Any], arrays: dict[str, np.n
             for k, v in _points_table(arrays).items():
                 pts.create_dataset(k, data=v, compression="gzip", compression_opts=1,
                                    shuffle=True)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def read_meta(path: str | Path) -> dict[str, Any]:
@@ -262,19 +284,31 @@ def read_meta(path: str | Path) -> dict[str, Any]:
 def load_dataset(path: str | Path) -> GroundTruthDataset:
     """Load a dataset file into typed arrays (see :class:`GroundTruthDataset`)."""
     meta = read_meta(path)
+    try:
+        return _load(path, meta)
+    except (OSError, KeyError, ValueError, TypeError) as exc:
+        raise ValueError(f"{str(path)!r} is a damaged swarmocp dataset (cannot read it: "
+                         f"{exc})") from None
+
+
+def _load(path: str | Path, meta: dict[str, Any]) -> GroundTruthDataset:
     with h5py.File(path, "r") as f:
         s, tr, sc = f["samples"], f["trajectories"], f["schedules"]
         data = {k: s[k][()] for k in ("x1_0", "x2_0", "done", "status", "success", "certified",
                                       "payoffs", "nash_gap", "solve_time_s")}
         data["message"] = np.array(s["message"].asstr()[()], dtype=object)
         data["equilibrium"] = np.array(s["equilibrium"].asstr()[()], dtype=object)
+        if "certificate" in s:
+            data["certificate"] = np.array(s["certificate"].asstr()[()], dtype=object)
+            data["nash_gap_bound"] = s["nash_gap_bound"][()]
         data.update({k: tr[k][()] for k in ("t", "x1", "x2", "lam1", "lam2", "u1", "u2")})
         data.update({f"schedule_{k}": sc[k][()]
                      for k in ("offsets", "u_offsets", "times", "u1", "u2")})
         points = {k: v[()] for k, v in f["points"].items()}
         alternatives = ({k: v[()] for k, v in f["alternatives"].items()}
                         if "alternatives" in f else _no_alternatives(data))
-    return GroundTruthDataset(meta=meta, points=points, alternatives=alternatives, **data)
+    return GroundTruthDataset(meta=meta, points=points, alternatives=alternatives,
+                              path=str(path), **data)
 
 
 def _no_alternatives(data: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

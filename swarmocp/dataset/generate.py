@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from .._io import atomic_path
 from ..game import SwarmGame
 from ..states import SAMPLERS, sample_states
 from .format import (
@@ -43,14 +44,116 @@ from .format import (
 )
 from .sample import solve_chunk
 
-__all__ = ["PARAMETER_KEYS", "generate_dataset", "journal_path"]
+__all__ = ["PARAMETER_KEYS", "SUMMARY_VERSION", "DatasetLock", "check_solver_options",
+           "dataset_states", "generate_dataset", "journal_path", "lock_path"]
 
-#: Metadata that defines a dataset; a rerun with any of these changed is refused.
+#: Metadata that defines a dataset; a rerun with any of these changed is refused
+#: (except a larger ``n`` with a sampler whose states do not depend on ``n``: it extends).
 PARAMETER_KEYS = ("game_toml", "sampler", "seed", "n", "grid_intervals", "options")
+#: Samplers whose first ``k`` states are the same for every ``n >= k`` (datasets can grow).
+EXTENSIBLE_SAMPLERS = ("dirichlet",)
+#: Version of the summary dictionary (``swarmocp dataset --json``; docs/outputs.md).
+SUMMARY_VERSION = 1
 
 
 def journal_path(out: Path) -> Path:
     return out.with_name(out.name + ".journal")
+
+
+def lock_path(out: Path) -> Path:
+    return out.with_name(out.name + ".lock")
+
+
+def dataset_states(n_vertices: int, n: int, seed: int, sampler: str
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The dataset's initial states: sample ``i`` depends only on ``(seed, i)`` for dirichlet.
+
+    Dirichlet draws both swarms of sample 0, then both of sample 1, ... so a
+    dataset regenerated with a larger ``n`` keeps its first samples. The ``lhs``
+    and ``grid`` samplers spread their ``n`` points jointly (:func:`sample_states`),
+    so their states depend on ``n``.
+    """
+    if sampler == "dirichlet":
+        x = np.random.default_rng(seed).dirichlet(np.ones(n_vertices), size=(n, 2))
+        return np.ascontiguousarray(x[:, 0]), np.ascontiguousarray(x[:, 1])
+    return sample_states(n_vertices, n, seed=seed, method=sampler)
+
+
+def check_solver_options(game: SwarmGame, options: Any, name: str = "`options`"
+                         ) -> dict[str, Any]:
+    """Refuse options :func:`swarmocp.solve_open_loop` would refuse (before any work)."""
+    from ..groundtruth import _solve
+
+    if not isinstance(options, dict):
+        raise ValueError(f"{name} must be a dict of solve_open_loop options; got {options!r}")
+    opts = dict(options)
+    method = opts.pop("method", "shooting")
+    try:
+        _solve._check_options(game, method, opts)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{name}: {exc}") from None
+    return dict(options)
+
+
+class DatasetLock:
+    """An exclusive OS lock on ``PATH.lock``, held while a run writes ``PATH``.
+
+    ``fcntl.flock`` (``msvcrt.locking`` on Windows): the kernel releases it when
+    the holder dies, even by SIGKILL, so a killed run never leaves it stuck.
+    The lock file is removed on release.
+    """
+
+    def __init__(self, out: Path):
+        self.out = Path(out)
+        self.path = lock_path(self.out)
+        self._fd: int | None = None
+
+    def acquire(self) -> DatasetLock:
+        busy = ValueError(f"another swarmocp run is writing {str(self.out)!r} (lock "
+                          f"{str(self.path)!r}); wait for it or choose another --out")
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                _lock_fd(fd)
+            except OSError:
+                os.close(fd)
+                raise busy from None
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:  # not a lock file a finishing holder unlinked meanwhile
+                os.truncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode())
+                self._fd = fd
+                return self
+            os.close(fd)
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        try:
+            self.path.unlink(missing_ok=True)  # still holding it: nobody else owns this file
+        finally:
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> DatasetLock:
+        return self.acquire()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def _lock_fd(fd: int) -> None:
+    try:
+        import fcntl
+    except ImportError:  # Windows
+        import msvcrt
+
+        msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+        return
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
 
 
 class _Store:
@@ -63,7 +166,8 @@ class _Store:
             "t": grid, "x1_0": x1, "x2_0": x2, "done": np.zeros(n, bool),
             "status": np.full(n, -1, np.int16), "success": np.zeros(n, bool),
             "certified": np.zeros(n, bool), "payoffs": np.full((n, 2), nan),
-            "nash_gap": np.full(n, nan), "solve_time_s": np.full(n, nan),
+            "nash_gap": np.full(n, nan), "nash_gap_bound": np.full(n, nan),
+            "certificate": np.array([""] * n, dtype=object), "solve_time_s": np.full(n, nan),
             "message": np.array([""] * n, dtype=object),
             "equilibrium": np.array(["none"] * n, dtype=object),
             "x1": np.full((n, G1, M), nan), "x2": np.full((n, G1, M), nan),
@@ -81,6 +185,8 @@ class _Store:
         for k in ("status", "success", "certified", "payoffs", "nash_gap", "solve_time_s",
                   "message", "equilibrium", "x1", "x2", "lam1", "lam2", "u1", "u2"):
             self.a[k][i] = rec[k]
+        self.a["nash_gap_bound"][i] = rec.get("nash_gap_bound", np.nan)
+        self.a["certificate"][i] = str(rec.get("certificate", "unaudited"))
         self.sched[i] = (np.asarray(rec["schedule_times"], float),
                          np.asarray(rec["schedule_u1"], float).reshape(-1, self.a["u1"].shape[2]),
                          np.asarray(rec["schedule_u2"], float).reshape(-1, self.a["u1"].shape[2]))
@@ -88,14 +194,16 @@ class _Store:
         self.a["done"][i] = True
 
     def load_file(self, path: Path) -> None:
+        """Take the finished samples of ``path`` (its ``n`` may be smaller: the first rows)."""
         ds = load_dataset(path)
-        if not (np.array_equal(ds.x1_0, self.a["x1_0"]) and np.array_equal(ds.x2_0,
-                                                                            self.a["x2_0"])):
+        m = ds.n
+        if not (np.array_equal(ds.x1_0, self.a["x1_0"][:m]) and np.array_equal(
+                ds.x2_0, self.a["x2_0"][:m])):
             raise ValueError(f"{str(path)!r}: stored initial states differ from those drawn from "
                              "the seed; use --overwrite to regenerate")
         for k in self.a:
             if k not in ("t", "x1_0", "x2_0"):
-                self.a[k] = np.array(getattr(ds, k), dtype=self.a[k].dtype)
+                self.a[k][:m] = np.asarray(getattr(ds, k), dtype=self.a[k].dtype)
         for i in np.flatnonzero(ds.done):
             sch = ds.schedule(int(i))
             if sch is not None:
@@ -166,14 +274,13 @@ def _split_alternatives(rec: dict[str, Any], shape: tuple[int, int, int]
 # ---------------------------------------------------------------------- journal
 def _journal_write(jdir: Path, records: list[dict[str, Any]]) -> Path:
     name = f"chunk-{int(records[0]['index']):08d}-{os.getpid()}-{time.monotonic_ns()}"
-    tmp = jdir / f".{name}.tmp.npz"
     flat: dict[str, Any] = {}
     for j, r in enumerate(records):
         for k, v in r.items():
             flat[f"{j}/{k}"] = np.asarray(v)
-    np.savez(tmp, n=np.asarray(len(records)), **flat)
     final = jdir / f"{name}.npz"
-    os.replace(tmp, final)
+    with atomic_path(final, suffix=".npz") as tmp:
+        np.savez(tmp, n=np.asarray(len(records)), **flat)
     return final
 
 
@@ -185,8 +292,9 @@ def _journal_read(jdir: Path) -> Iterator[tuple[Path, list[dict[str, Any]]]]:
                 recs = []
                 for j in range(n):
                     r = {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith(f"{j}/")}
-                    for s in ("message", "equilibrium"):
-                        r[s] = str(r[s])
+                    for s in ("message", "equilibrium", "certificate"):
+                        if s in r:
+                            r[s] = str(r[s])
                     recs.append(r)
         except (OSError, ValueError, KeyError, zipfile.BadZipFile):
             continue  # a torn write cannot happen (rename), but never trust a journal blindly
@@ -242,16 +350,23 @@ def _run_pool(tasks, submit_args, workers: int):
             raise
 
 
-def _run_dask(tasks, submit_args, address: str):
+def _dask_client(address: str, timeout: str = "20s"):
+    """Connect before anything is written (an unreachable scheduler leaves no files)."""
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError:
         raise ValueError("--scheduler needs dask.distributed: pip install 'swarmocp[dask]'"
                          ) from None
     try:
-        client = Client(address, timeout="20s")
-    except (OSError, TimeoutError) as exc:
-        raise ValueError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from None
+        return Client(address, timeout=timeout)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ValueError(f"--scheduler {address!r}: cannot connect to the Dask scheduler: "
+                         f"{exc}") from None
+
+
+def _run_dask(tasks, submit_args, client):
+    from distributed import as_completed
+
     try:
         futures = [client.submit(solve_chunk, *submit_args(t), pure=False) for t in tasks]
         for fut in as_completed(futures):
@@ -325,12 +440,17 @@ def generate_dataset(
         raise ValueError(f"`workers` must be a positive integer; got {workers!r}")
     if not isinstance(grid_intervals, int) or grid_intervals < 1:
         raise ValueError(f"`grid_intervals` must be a positive integer; got {grid_intervals!r}")
+    if isinstance(checkpoint_s, bool) or not isinstance(checkpoint_s, int | float) or not (
+            checkpoint_s >= 0):
+        raise ValueError(f"`checkpoint_s` must be a number >= 0; got {checkpoint_s!r}")
     out = Path(out)
     if out.exists() and out.is_dir():
         raise ValueError(f"--out {str(out)!r} is a directory; give a file path")
     if not out.parent.exists():
         raise ValueError(f"--out {str(out)!r}: directory {str(out.parent)!r} does not exist")
-    options = dict(options or {})
+    if not os.access(out.parent, os.W_OK):
+        raise ValueError(f"--out {str(out)!r}: directory {str(out.parent)!r} is not writable")
+    options = check_solver_options(game, options or {})
     workers = workers or os.cpu_count() or 1
 
     from .. import __version__
@@ -340,29 +460,72 @@ def generate_dataset(
             "alpha": game.alpha, "horizon": game.horizon, "n_vertices": game.n_vertices,
             "n_edges": game.n_edges, "sampler": sampler, "seed": int(seed), "n": int(n),
             "grid_intervals": int(grid_intervals), "options": options}
-    x1, x2 = sample_states(game.n_vertices, int(n), seed=int(seed), method=sampler)
+    x1, x2 = dataset_states(game.n_vertices, int(n), int(seed), sampler)
     grid = np.linspace(0.0, game.horizon, grid_intervals + 1)
     store = _Store(game, x1, x2, grid)
     jdir = journal_path(out)
+    client = _dask_client(scheduler) if scheduler is not None else None
+    lock = DatasetLock(out)
+    try:
+        lock.acquire()
+    except BaseException:
+        if client is not None:
+            client.close()
+        raise
+    try:
+        return _generate_locked(
+            game, out, meta, store, jdir, x1, x2, grid, n=int(n), workers=workers,
+            client=client, overwrite=overwrite, chunk_size=chunk_size, checkpoint_s=checkpoint_s,
+            progress=progress, t_start=t_start)
+    finally:
+        lock.release()
+        if client is not None:
+            client.close()
 
-    if out.exists() and not overwrite:
-        old = read_meta(out)  # raises a clear ValueError for foreign/corrupt files
-        if int(old.get("format_version", 1)) < FORMAT_VERSION:
-            raise ValueError(f"{str(out)!r} was written in dataset format version "
-                             f"{old.get('format_version', 1)} (this swarmocp writes version "
-                             f"{FORMAT_VERSION}, which also stores the non-selected "
-                             "equilibria) and cannot be resumed; use --overwrite to regenerate")
-        changed = [k for k in PARAMETER_KEYS if _norm(old.get(k)) != _norm(meta[k])]
-        if changed:
-            raise ValueError(f"{str(out)!r} holds a dataset with different parameters "
-                             f"({', '.join(changed)}); use --overwrite to replace it")
+
+def _check_resumable(out: Path, meta: dict[str, Any]) -> None:
+    """Refuse to resume (or extend) ``out`` unless it was made with the same parameters."""
+    old = read_meta(out)  # raises a clear ValueError for foreign/corrupt files
+    version = int(old.get("format_version", 1))
+    if version < FORMAT_VERSION:
+        raise ValueError(f"{str(out)!r} was written in dataset format version {version} (this "
+                         f"swarmocp writes version {FORMAT_VERSION}) and cannot be resumed or "
+                         "extended; it still loads for reading; use --overwrite to regenerate")
+    changed = [k for k in PARAMETER_KEYS if k != "n" and _norm(old.get(k)) != _norm(meta[k])]
+    if changed:
+        raise ValueError(f"{str(out)!r} holds a dataset with different parameters "
+                         f"({', '.join(changed)}); use --overwrite to replace it")
+    old_n, new_n = int(old.get("n", 0)), int(meta["n"])
+    if new_n < old_n:
+        raise ValueError(f"{str(out)!r} holds a dataset with different parameters (n: the file "
+                         f"has {old_n} samples, -n is {new_n}; a dataset never shrinks); give "
+                         f"-n {old_n} or more, or use --overwrite to replace it")
+    if new_n > old_n and meta["sampler"] not in EXTENSIBLE_SAMPLERS:
+        raise ValueError(f"{str(out)!r} holds a dataset with different parameters (n: {old_n} "
+                         f"-> {new_n}); the {meta['sampler']!r} sampler spreads its states over "
+                         f"all n, so the dataset cannot be extended (samplers that can: "
+                         f"{', '.join(EXTENSIBLE_SAMPLERS)}); use --overwrite to replace it")
+
+
+def _generate_locked(game, out, meta, store, jdir, x1, x2, grid, *, n, workers, client,
+                     overwrite, chunk_size, checkpoint_s, progress, t_start) -> dict[str, Any]:
+    existed = out.exists()
+    jdir_existed = jdir.exists()
+    extended_from = None
+    if existed and not overwrite:
+        _check_resumable(out, meta)
         store.load_file(out)
+        old_n = int(read_meta(out)["n"])
+        extended_from = old_n if old_n < n else None
     elif overwrite and jdir.exists():
         shutil.rmtree(jdir)
-    jdir.mkdir(exist_ok=True)
-    for _, recs in _journal_read(jdir):
+        jdir_existed = False
+    from_journal = 0
+    for _, recs in _journal_read(jdir) if jdir.exists() else ():
         for r in recs:
-            store.put(r)
+            if int(r["index"]) < n and not store.a["done"][int(r["index"])]:
+                store.put(r)
+                from_journal += 1
     resumed = int(store.a["done"].sum())
 
     todo = np.flatnonzero(~store.a["done"])
@@ -371,11 +534,11 @@ def generate_dataset(
     game_toml = game.to_toml()
 
     def submit_args(idx: np.ndarray):
-        return (game_toml, idx.tolist(), x1[idx], x2[idx], options, grid)
+        return (game_toml, idx.tolist(), x1[idx], x2[idx], meta["options"], grid)
 
-    if scheduler is not None:
-        runner = _run_dask(tasks, submit_args, scheduler)
-    elif workers == 1:
+    if client is not None:
+        runner = _run_dask(tasks, submit_args, client)
+    elif workers == 1 or not tasks:
         runner = _run_serial(tasks, submit_args)
     else:
         runner = _run_pool(tasks, submit_args, min(workers, max(1, len(tasks))))
@@ -397,6 +560,8 @@ def generate_dataset(
 
     try:
         for recs in runner:
+            if solved == 0:
+                jdir.mkdir(exist_ok=True)
             for r in recs:
                 store.put(r)
             journal_files.append(_journal_write(jdir, recs))
@@ -408,10 +573,14 @@ def generate_dataset(
             if time.perf_counter() - last_ckpt > checkpoint_s:
                 checkpoint()
                 last_ckpt = time.perf_counter()
-        checkpoint()
+        if solved or from_journal or extended_from or not existed or overwrite:
+            checkpoint()
     except BaseException:
         try:
-            checkpoint()  # keep what finished; the journal covers a failure here
+            if solved or from_journal or (existed and overwrite):
+                checkpoint()  # keep what finished; the journal covers a failure here
+            elif not jdir_existed:  # nothing done, nothing to keep: leave no empty files
+                shutil.rmtree(jdir, ignore_errors=True)
         finally:
             bar.close()
         raise
@@ -420,8 +589,9 @@ def generate_dataset(
         shutil.rmtree(jdir, ignore_errors=True)
     wall = time.perf_counter() - t_start
     summary = load_dataset(out).summary()
-    summary.update(wall_s=wall, samples_per_s=(solved / wall if wall > 0 else float("nan")),
-                   resumed=resumed, out=str(out))
+    summary.update(version=SUMMARY_VERSION, wall_s=wall, solved=solved,
+                   samples_per_s=(solved / wall if solved and wall > 0 else float("nan")),
+                   resumed=resumed, extended_from=extended_from, out=str(out))
     return summary
 
 

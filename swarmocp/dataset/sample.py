@@ -64,7 +64,8 @@ def solve_sample(game: SwarmGame, index: int, x1: np.ndarray, x2: np.ndarray,
     from ..groundtruth import STATUS_MESSAGES, Status, solve_open_loop
 
     rec = _empty_record(game, grid.size)
-    rec.update(index=index, payoffs=np.full(2, np.nan), nash_gap=np.nan, equilibrium="none")
+    rec.update(index=index, payoffs=np.full(2, np.nan), nash_gap=np.nan, equilibrium="none",
+               nash_gap_bound=np.nan, certificate="none")
     t0 = time.perf_counter()
     try:
         res = solve_open_loop(game, x1, x2, **options)
@@ -77,6 +78,8 @@ def solve_sample(game: SwarmGame, index: int, x1: np.ndarray, x2: np.ndarray,
     rec.update(status=int(res.status), message=str(res.message), success=bool(res.success),
                certified=bool(res.certified), equilibrium=str(res.equilibrium),
                payoffs=np.asarray(res.payoffs, float), nash_gap=float(res.nash_gap),
+               nash_gap_bound=float(getattr(res, "nash_gap_bound", float("nan"))),
+               certificate=str(getattr(res, "certificate", "searched")),
                solve_time_s=time.perf_counter() - t0)
     if res.schedule is not None:
         rec.update(_grid_trajectory(game, res.schedule, x1, x2, grid))
@@ -88,6 +91,7 @@ def solve_sample(game: SwarmGame, index: int, x1: np.ndarray, x2: np.ndarray,
         if rec["certified"] and rec["equilibrium"] == "pure" and not mismatch <= RESIM_TOL:
             # Never store an uncertified sample as certified.
             rec.update(status=int(Status.NOT_CERTIFIED), success=False, certified=False,
+                       certificate="none",
                        message=f"{STATUS_MESSAGES[Status.NOT_CERTIFIED]}: re-simulating the "
                                f"returned schedule changes the payoffs by {mismatch:.3g}")
     if rec["certified"] and rec["equilibrium"] == "pure":

@@ -12,6 +12,8 @@ import html
 from pathlib import Path
 from typing import Any
 
+from .._io import atomic_write_text
+
 __all__ = ["render_report"]
 
 
@@ -47,10 +49,20 @@ def _blocks(m: dict[str, Any]) -> list[tuple[str, Any]]:
             f"{k}: {_fmt(v)}" for k, v in m["budgets"].items())))
     B.append(("h2", "Table I: payoffs against certified ground truth"))
     fails = ", ".join(f"{k}: {v}" for k, v in gt["failures"].items()) or "none"
-    B.append(("text", f"Ground truth: {gt['n']} states, {gt['certified']} certified "
+    not_solved = gt.get("not_solved", 0)
+    if not_solved:
+        B.append(("text", f"Warning: the dataset is incomplete: {not_solved} of {gt['n']} "
+                          "samples were never solved (an interrupted run; rerun the same "
+                          "`swarmocp dataset` command to finish it). They are not failures "
+                          "and are not counted below."))
+    certs = gt.get("certificates") or {}
+    cert_text = (" (certificates: " + ", ".join(f"{k} {v}" for k, v in sorted(certs.items()))
+                 + ")") if certs else ""
+    B.append(("text", f"Ground truth: {gt['n']} states, {gt.get('done', gt['n'])} solved, "
+                      f"{gt['certified']} certified "
                       f"({gt['pure']} pure, {gt['mixed']} mixed), failures: {fails}; "
-                      f"{gt['states_used']} certified states used below; largest certified "
-                      f"Nash gap {_fmt(gt['nash_gap_max'])}."))
+                      f"{gt['states_used']} certified states used below{cert_text}; largest "
+                      f"certified Nash gap {_fmt(gt['nash_gap_max'])}."))
     rows = [["ground truth (open-loop Nash)", _fmt(gt["mean_payoffs"][0]),
              _fmt(gt["mean_payoffs"][1]), "", "", "0 (certified)", "", str(gt["states_used"])]]
     for name, r in m["methods"].items():
@@ -188,7 +200,7 @@ def render_report(metrics: dict[str, Any], out_dir: str | Path) -> tuple[Path, P
     out = Path(out_dir)
     blocks = _blocks(metrics)
     md = out / "report.md"
-    md.write_text(_md(blocks), encoding="utf-8")
+    atomic_write_text(md, _md(blocks))
     page = out / "report.html"
-    page.write_text(_html(blocks, out), encoding="utf-8")
+    atomic_write_text(page, _html(blocks, out))
     return md, page

@@ -10,8 +10,10 @@ rendered from that dictionary alone (:mod:`swarmocp.report.render`).
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -19,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from .._io import atomic_write_text
 from ..dataset import GroundTruthDataset, load_dataset
 from ..evaluate import evaluate_policy
 from ..game import SwarmGame
@@ -27,7 +30,10 @@ from ..simulate import simulate
 from . import figures
 from .render import render_report
 
-__all__ = ["PAPER_REFERENCE", "validate"]
+__all__ = ["METRICS_VERSION", "PAPER_REFERENCE", "PER_STATE_COLUMNS", "validate"]
+
+#: Version of ``metrics.json`` and ``per_state.csv`` (docs/outputs.md).
+METRICS_VERSION = 1
 
 #: The paper's Table I and related numbers (docs/model.md, "Reference numbers"),
 #: labelled as the paper's.
@@ -49,6 +55,21 @@ def _nan_list(a: np.ndarray) -> list[float | None]:
 def _f(v: Any) -> float | None:
     v = float(v)
     return v if math.isfinite(v) else None
+
+
+def _strict(o: Any) -> Any:
+    """JSON-safe copy: NaN and infinities as null (metrics.json is strict JSON)."""
+    if isinstance(o, float | np.floating):
+        return float(o) if math.isfinite(float(o)) else None
+    if isinstance(o, dict):
+        return {k: _strict(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_strict(v) for v in o]
+    if isinstance(o, np.integer | np.bool_):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return _strict(o.tolist())
+    return o
 
 
 def _figure_states(ds: GroundTruthDataset, idx: np.ndarray, k: int) -> np.ndarray:
@@ -121,18 +142,45 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
     budgets : dict, optional
         Training budgets to state in the report (``swarmocp reproduce`` passes them).
     """
+
+    ds = dataset if isinstance(dataset, GroundTruthDataset) else load_dataset(dataset)
+    label = (ds.path or "<memory>") if isinstance(dataset, GroundTruthDataset) else str(dataset)
+    if not np.any(ds.done & ds.certified):
+        raise ValueError(f"the dataset {label} has no certified samples to validate against")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} exists and is not a directory")
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        return _validate(ds, label, methods, out, dt=dt, n_states=n_states, n_gap=n_gap,
+                         n_figure_states=n_figure_states, n_guided=n_guided,
+                         guided_method=guided_method, temperature_methods=temperature_methods,
+                         temperature_alpha=temperature_alpha, open_loop_replay=open_loop_replay,
+                         budgets=budgets, progress=progress)
+    except BaseException:
+        if created and not any(out.iterdir()):
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+
+
+#: Columns of ``per_state.csv`` for a game of ``M`` regions (``{v}`` runs over 1..M).
+PER_STATE_COLUMNS = ("method", "state", "x1_{v}", "x2_{v}", "V1_hat", "V2_hat", "V1_true",
+                     "V2_true", "nash_gap", "certificate")
+
+
+def _validate(ds: GroundTruthDataset, label: str, methods: dict[str, Policy], out: Path, *,
+              dt, n_states, n_gap, n_figure_states, n_guided, guided_method,
+              temperature_methods, temperature_alpha, open_loop_replay, budgets,
+              progress) -> dict[str, Any]:
+    from .. import __version__
     from ..groundtruth import solve_open_loop
 
     t_start = time.perf_counter()
-    ds = dataset if isinstance(dataset, GroundTruthDataset) else load_dataset(dataset)
     game = ds.game
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     cert = np.flatnonzero(ds.done & ds.certified)
     if n_states is not None:
         cert = cert[:n_states]
-    if cert.size == 0:
-        raise ValueError("the dataset has no certified samples to validate against")
     gap_idx = cert if n_gap is None else cert[:n_gap]
     methods = dict(methods)
     if open_loop_replay:
@@ -144,21 +192,37 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
     from ..groundtruth import Status
 
     for s in ds.status[ds.done & ~ds.certified]:
-        fails[Status(int(s)).name] = fails.get(Status(int(s)).name, 0) + 1
+        name = Status(int(s)).name.lower()
+        fails[name] = fails.get(name, 0) + 1
+    certificates: dict[str, int] = {}
+    for c in ds.certificate[cert]:
+        certificates[str(c)] = certificates.get(str(c), 0) + 1
+    n_done = int(ds.done.sum())
     metrics: dict[str, Any] = {
+        "version": METRICS_VERSION,
+        "swarmocp_version": __version__,
         "case": game.name,
         "game": {"alpha": game.alpha, "horizon": game.horizon, "n_vertices": M,
                  "n_edges": game.n_edges, "toml": game.to_toml()},
-        "dataset": str(dataset) if not isinstance(dataset, GroundTruthDataset) else "<memory>",
+        "dataset": label,
         "simulator": {"dt": dt, "method": "zoh (control held over each step, exact flow)"},
         "budgets": budgets or {},
         "ground_truth": {
-            "n": int(ds.n), "certified": int((ds.done & ds.certified).sum()),
+            "n": int(ds.n), "done": n_done, "not_solved": int(ds.n - n_done),
+            "complete": bool(n_done == ds.n),
+            "certified": int((ds.done & ds.certified).sum()),
             "pure": int((ds.done & ds.certified & (ds.equilibrium == "pure")).sum()),
             "mixed": int((ds.done & ds.certified & (ds.equilibrium == "mixed")).sum()),
             "failures": fails, "mean_payoffs": _nan_list(ds.payoffs[cert].mean(0)),
             "nash_gap_max": _f(np.nanmax(ds.nash_gap[cert])),
+            "nash_gap_bound_max": (_f(np.nanmax(ds.nash_gap_bound[cert]))
+                                   if np.isfinite(ds.nash_gap_bound[cert]).any() else None),
             "states_used": int(cert.size),
+            # how the states used were certified: "proved" (a proved Nash-gap bound),
+            # "searched" (best responses found no gain), "unaudited" (files before format 3)
+            "certificates": certificates,
+            "proved": certificates.get("proved", 0),
+            "searched": certificates.get("searched", 0),
         },
         "paper": PAPER_REFERENCE.get(game.name, {}),
         "methods": {},
@@ -191,8 +255,9 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
             m["value_error_vs_closed_loop_mean"] = _nan_list(np.abs(vnn - ev.payoffs).mean(0))
         metrics["methods"][name] = m
         for k, i in enumerate(cert):
-            per_state_rows.append([name, *ds.x1_0[i], *ds.x2_0[i], ev.payoffs[k, 0],
-                                   ev.payoffs[k, 1], Vt[k, 0], Vt[k, 1], gaps[k]])
+            per_state_rows.append([name, int(i), *ds.x1_0[i], *ds.x2_0[i], ev.payoffs[k, 0],
+                                   ev.payoffs[k, 1], Vt[k, 0], Vt[k, 1], gaps[k],
+                                   str(ds.certificate[i])])
         # Figs. 4-5 and 6/8 for this method.
         sel = np.searchsorted(cert, fig_idx)
         tr = ev.trajectory
@@ -316,14 +381,15 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
     metrics["temperature"] = temp
 
     metrics["wall_s"] = time.perf_counter() - t_start
-    with open(out / "per_state.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["method", *[f"x1_{v + 1}" for v in range(M)],
-                    *[f"x2_{v + 1}" for v in range(M)], "V1_hat", "V2_hat", "V1_true",
-                    "V2_true", "nash_gap"])
-        for row in per_state_rows:
-            w.writerow([row[0], *[f"{float(v):.10g}" for v in row[1:]]])
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(["method", "state", *[f"x1_{v + 1}" for v in range(M)],
+                *[f"x2_{v + 1}" for v in range(M)], "V1_hat", "V2_hat", "V1_true",
+                "V2_true", "nash_gap", "certificate"])
+    for row in per_state_rows:
+        w.writerow([row[0], row[1], *[f"{float(v):.10g}" for v in row[2:-1]], row[-1]])
+    atomic_write_text(out / "per_state.csv", buf.getvalue())
+    atomic_write_text(out / "metrics.json", json.dumps(_strict(metrics), indent=2) + "\n")
     render_report(metrics, out)
     if progress:
         print(f"report written to {out / 'report.html'}", file=sys.stderr)
