@@ -141,10 +141,11 @@ def test_cli_train_nashq(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
                    "hidden = [8]\ndt = 0.5\n")
     out = tmp_path / "model"
     rc = main(["train-nashq", "--case", "two-region", "--config", str(cfg), "--out", str(out),
-               "--json", "--no-progress"])
+               "--json", "--no-progress", "--threads", "1"])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["episodes"] == 2 and summary["game"] == "two-region"
+    assert summary["config"]["threads"] == 1
     assert (out / "weights.pt").exists() and (out / "game.toml").exists()
     rc = main(["train-nashq", "--case", "two-region", "--config", "nope", "--out", str(out)])
     assert rc == 2

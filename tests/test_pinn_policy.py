@@ -99,10 +99,12 @@ def test_cli_train_pinn(tmp_path, capsys) -> None:
     out = tmp_path / "m.pt"
     log = tmp_path / "log.csv"
     rc = main(["train-pinn", "--case", "two-region", "--config", str(cfg), "--out", str(out),
-               "--device", "cpu", "--log", str(log), "--no-progress", "--json"])
+               "--device", "cpu", "--threads", "1", "--log", str(log), "--no-progress",
+               "--json"])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["steps"] == 20 and summary["device"] == "cpu"
+    assert summary["config"]["threads"] == 1
     model = load_model(out)
     assert model.config.width == 8 and model.game.name == "two-region"
     assert len(log.read_text().splitlines()) == 1 + 4
