@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ._io import atomic_write_text
 from .cases import get_case
 from .dataset import generate_dataset, load_dataset
 from .game import SwarmGame
@@ -127,8 +128,8 @@ def _inputs_match(path: Path, inputs: dict[str, Any]) -> bool:
 
 
 def _write_inputs(path: Path, inputs: dict[str, Any]) -> None:
-    path.with_name(path.name + ".inputs.json").write_text(
-        json.dumps(inputs, indent=2, default=str) + "\n")
+    atomic_write_text(path.with_name(path.name + ".inputs.json"),
+                      json.dumps(inputs, indent=2, default=str) + "\n")
 
 
 def _fresh_checkpoint(ckpt: Path, inputs: dict[str, Any]) -> bool:
@@ -143,7 +144,7 @@ def _fresh_checkpoint(ckpt: Path, inputs: dict[str, Any]) -> bool:
             shutil.rmtree(ckpt)
         elif ckpt.exists():
             ckpt.unlink()
-        pending.write_text(json.dumps(inputs, indent=2, default=str) + "\n")
+        atomic_write_text(pending, json.dumps(inputs, indent=2, default=str) + "\n")
     return same and ckpt.exists()
 
 
@@ -209,7 +210,7 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
         budgets = [b for b in budgets if b.key in need]
     t0 = time.perf_counter()
     models: dict[str, Any] = {}
-    index: dict[str, Any] = {"mode": mode, "cases": {}}
+    index: dict[str, Any] = {"version": 1, "mode": mode, "cases": {}}  # docs/outputs.md
     for b in budgets:
         tc = time.perf_counter()
         d = out / b.key
@@ -264,7 +265,7 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
         index["cases"][b.key] = info
         _log(f"{b.key}: done in {info['wall_s']:.0f} s")
     index["wall_s"] = time.perf_counter() - t0
-    (out / "index.json").write_text(json.dumps(index, indent=2, default=str) + "\n")
+    atomic_write_text(out / "index.json", json.dumps(index, indent=2, default=str) + "\n")
     _render_index(index, out)
     _log(f"finished in {index['wall_s']:.0f} s: {out / 'index.html'}")
     return index
@@ -309,7 +310,7 @@ def _render_index(index: dict[str, Any], out: Path) -> None:
     for key, info in index["cases"].items():
         if "report" in info:
             md.append(f"- [{key}]({info['report']}) ({info['wall_s']:.0f} s)")
-    (out / "index.md").write_text("\n".join(md) + "\n", encoding="utf-8")
+    atomic_write_text(out / "index.md", "\n".join(md) + "\n")
     e = html.escape
     table = ("<table><thead><tr>" + "".join(f"<th>{e(h)}</th>" for h in head) + "</tr></thead>"
              "<tbody>" + "".join("<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>"
@@ -324,4 +325,4 @@ def _render_index(index: dict[str, Any], out: Path) -> None:
             f"({e(index['mode'])} budgets)</h1><p>Total wall time {index['wall_s']:.0f} s. The "
             f"paper column holds the paper's published numbers; four-region is shown at alpha = "
             f"1 and 0.5.</p>{table}<h2>Reports</h2><ul>{links}</ul></body></html>\n")
-    (out / "index.html").write_text(page, encoding="utf-8")
+    atomic_write_text(out / "index.html", page)
