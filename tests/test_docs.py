@@ -121,3 +121,49 @@ def test_python_blocks_run(path, tmp_path, monkeypatch):
     except ImportError:
         pass
     assert os.getcwd() == str(tmp_path)
+
+
+# ------------------------------------------------------------ benchmark results
+def _index_rows() -> dict[str, str]:
+    """``{file name: meta column}`` of benchmarks/results/INDEX.md."""
+    rows = {}
+    for line in (ROOT / "benchmarks" / "results" / "INDEX.md").read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) >= 6 and cells[0].startswith("`") and cells[0].endswith("`"):
+            rows[cells[0].strip("`")] = cells[4]
+    return rows
+
+
+def _tracked_results() -> list[str]:
+    import subprocess
+
+    proc = subprocess.run(["git", "-C", str(ROOT), "ls-files", "benchmarks/results"],
+                          capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        pytest.skip("not a git checkout")
+    return [Path(p).name for p in proc.stdout.split() if Path(p).name != "INDEX.md"]
+
+
+def test_results_index_lists_every_result_file():
+    rows = _index_rows()
+    missing = sorted(set(_tracked_results()) - set(rows))
+    assert not missing, f"benchmarks/results/INDEX.md has no row for: {missing}"
+
+
+def test_new_result_files_carry_meta():
+    import json
+
+    rows = _index_rows()
+    bad = []
+    for name in _tracked_results():
+        path = ROOT / "benchmarks" / "results" / name
+        if path.suffix != ".json" or not path.is_file():
+            continue
+        data = json.loads(path.read_text(encoding="utf-8"))
+        has_meta = isinstance(data, dict) and isinstance(data.get("meta"), dict)
+        if not has_meta and rows.get(name) != "no":
+            bad.append(name)
+        if has_meta and not {"commit", "host", "utc", "argv"} <= set(data["meta"]):
+            bad.append(f"{name} (incomplete meta)")
+    assert not bad, ("result files without the \"meta\" record of benchmarks/_meta.py "
+                     f"(only the legacy rows marked `no` in INDEX.md may lack it): {bad}")
