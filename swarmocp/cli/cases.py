@@ -7,6 +7,9 @@ import argparse
 from ..cases import CASES, get_case
 from .common import print_json
 
+#: Version of the ``cases --json`` object (docs/outputs.md).
+CASES_JSON_VERSION = 1
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("cases", help="list preset games and their dimensions",
@@ -24,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
                      "state_dim": g.state_dim, "horizon": g.horizon, "alpha": g.alpha,
                      "description": desc})
     if args.json:
-        print_json({"cases": rows})
+        print_json({"version": CASES_JSON_VERSION, "cases": rows})
         return 0
     print(f"{'name':<13} {'regions':>7} {'edges':>5} {'state dim':>9}  description")
     for r in rows:

@@ -11,7 +11,17 @@ the dataset is complete.
 
 Every sample's result depends only on its initial state (drawn up front from
 the seed) and the solver options, so 1 worker, ``K`` workers and a Dask
-cluster write identical datasets (timings aside).
+cluster write identical datasets (timings aside). With the ``dirichlet``
+sampler sample ``i``'s state depends only on ``(seed, i)``
+(:func:`dataset_states`), so rerunning with a larger ``n`` extends a finished
+or partial file: its first samples stay exactly as they were.
+
+One run writes a file at a time: a run holds an exclusive OS lock on
+``PATH.lock`` (:class:`DatasetLock`) from before it reads ``PATH`` until it has
+written it for the last time; a second run on the same ``PATH`` is refused
+with a clear message, and a killed run's lock is released by the kernel.
+Everything that can be checked (parameters, solver options, the output
+directory, the Dask scheduler) is checked before any file is created.
 """
 
 from __future__ import annotations
@@ -422,11 +432,22 @@ def generate_dataset(
     Returns
     -------
     dict
-        The summary: ``n``, ``succeeded``, ``certified``, ``failed_by_status``,
-        ``mean_payoffs`` (certified samples), ``median_solve_s``, ``alternatives``
-        and ``samples_with_alternatives`` (stored non-selected equilibria), ``wall_s``,
-        ``samples_per_s`` (samples solved in this run per second), ``resumed``
-        (samples found already done), ``out``.
+        The summary (docs/outputs.md, "dataset summary"): ``version``, what the
+        file holds (``n``, ``done``, ``not_solved``, ``complete``, ``succeeded``,
+        ``certified``, ``certificates``, ``failed_by_status`` with lower-case status
+        names, ``mean_payoffs`` of the certified samples, ``median_solve_s``,
+        ``alternatives``, ``samples_with_alternatives``) and what this run did
+        (``solved``, ``resumed``: samples found already done, ``extended_from``:
+        the file's previous ``n`` when a larger ``n`` extended it, ``wall_s``,
+        ``samples_per_s``: NaN when nothing was solved, ``out``).
+
+    Raises
+    ------
+    ValueError
+        Before any work: bad parameters or solver ``options``, an unwritable
+        ``out``, a file made with other parameters (a larger ``n`` extends a
+        ``dirichlet`` dataset instead), an unreachable ``scheduler``, or another
+        run holding the file's lock (``PATH.lock``).
     """
     t_start = time.perf_counter()
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
@@ -588,8 +609,8 @@ def _generate_locked(game, out, meta, store, jdir, x1, x2, grid, *, n, workers, 
     if bool(store.a["done"].all()):
         shutil.rmtree(jdir, ignore_errors=True)
     wall = time.perf_counter() - t_start
-    summary = load_dataset(out).summary()
-    summary.update(version=SUMMARY_VERSION, wall_s=wall, solved=solved,
+    summary = {"version": SUMMARY_VERSION, **load_dataset(out).summary()}
+    summary.update(wall_s=wall, solved=solved,
                    samples_per_s=(solved / wall if solved and wall > 0 else float("nan")),
                    resumed=resumed, extended_from=extended_from, out=str(out))
     return summary
