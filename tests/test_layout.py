@@ -268,11 +268,15 @@ def test_pinn_and_nashq_are_independent():
     assert not bad, f"pinn and nashq import each other: {bad}"
 
 
-def test_groundtruth_implementation_modules_are_private():
-    folder = ROOT / "swarmocp" / "groundtruth"
-    public = sorted(p.name for p in folder.glob("*.py")
+#: Packages whose modules are all implementation, behind the package's ``__init__``.
+PRIVATE_PACKAGES = ("swarmocp/groundtruth", "swarmocp/audit")
+
+
+@pytest.mark.parametrize("folder", PRIVATE_PACKAGES)
+def test_implementation_modules_are_private(folder):
+    public = sorted(p.name for p in (ROOT / folder).glob("*.py")
                     if p.name != "__init__.py" and not p.name.startswith("_"))
-    assert not public, f"public implementation modules in swarmocp/groundtruth/: {public}"
+    assert not public, f"public implementation modules in {folder}/: {public}"
 
 
 # ---------------------------------------------------------------- public API
