@@ -163,6 +163,20 @@ def test_high_temperature_is_not_proved():
     assert "not proved convex" in r.reason
 
 
+def test_high_temperature_short_horizon_is_proved_by_the_vertex_range_test():
+    # a small reachable set: alpha * range(x - y) <= 2 on the whole outer polytope
+    game = so.get_case("four-region", alpha=2.0).replace(horizon=0.3)
+    x1, x2 = so.sample_states(4, 10, seed=1)
+    res = so.solve_open_loop(game, x1[1], x2[1])
+    br = so.best_response(game, 1, x1[1], res.x2[-1])
+    r = best_response_bound(game, x1[1], res.x2[-1], lower=float(res.payoffs[0]))
+    assert r.convex and r.proved, r.reason
+    assert br.payoff - 1e-12 <= r.upper <= br.payoff + 1e-5
+    # state 0 reaches a state with alpha * range > 2: refused at once
+    r0 = best_response_bound(game, x1[0], x2[0])
+    assert not r0.convex and not r0.proved and r0.upper == np.inf
+
+
 def test_bad_input():
     game = so.get_case("four-region", alpha=1.0)
     x = np.full(4, 0.25)

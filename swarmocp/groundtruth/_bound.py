@@ -234,9 +234,15 @@ def _certify_control(game: SwarmGame, c: np.ndarray, x0: np.ndarray, times: np.n
     """The support bound certified by one piecewise-constant control (any control).
 
     ``lam(0) . x0 + margin`` bounds ``c . x(T)`` over all admissible controls; the margin
-    is small only when ``u`` is (nearly) the extremal control for ``c``.
+    is small only when ``u`` is (nearly) the extremal control for ``c``. ``u`` must be
+    bang-bang (each rate at ``u_min`` or ``u_max``); otherwise the bound is ``inf``.
     """
     c = np.asarray(c, dtype=float)
+    g = game.graph
+    if not np.all((u == g.u_min_array) | (u == g.u_max_array)):
+        xT = final_state(game, times, u, x0)
+        return SupportValue(upper=math.inf, value=float(c @ xT), state=xT, margin=math.inf,
+                            n_arcs=int(np.diff(times).size))
     crange = float(c.max() - c.min())
     xT = final_state(game, times, u, x0)
     h = np.diff(times)
