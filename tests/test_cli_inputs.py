@@ -243,6 +243,10 @@ def test_binary_files_are_named(tmp_path, capsys):
      "argument --alpha: must be a finite number > 0; got -1"),
     (["validate", "--data", "x.h5", "--out", "r", "--dt", "0"],
      "argument --dt: must be a finite number > 0; got 0"),
+    (["validate", "--data", "x.h5", "--out", "r", "--threads", "0"],
+     "argument --threads: must be a positive integer or auto; got '0'"),
+    (["solve", "--case", "two-region", "--random", "--tol", "-1"],
+     "argument --tol: must be a finite number > 0; got -1"),
 ])
 def test_bad_numbers_name_the_option(argv, pattern, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

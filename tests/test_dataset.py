@@ -203,3 +203,43 @@ def test_version_1_files_load_without_alternatives_and_are_not_resumed(tmp_path)
     with pytest.raises(ValueError, match="format version 1"):
         generate_dataset(game, out, n=12, seed=7, workers=1, progress=False)
     assert _md5(out) == before
+
+
+def test_version_2_files_load_as_unaudited_and_are_not_resumed(tmp_path):
+    """Format 3 stores each sample's certificate and proved Nash-gap bound; older files
+    still load, with certificate "unaudited" and no bound."""
+    game = so.get_case("two-region")
+    out = tmp_path / "v2.h5"
+    generate_dataset(game, out, n=3, seed=0, workers=1, progress=False)
+    ds = load_dataset(out)
+    assert ds.meta["format_version"] == 3
+    assert set(ds.certificate) <= {"proved", "searched"}
+    assert ds.nash_gap_bound.shape == (3,)
+    with h5py.File(out, "a") as f:  # what swarmocp wrote before format 3
+        del f["samples/certificate"], f["samples/nash_gap_bound"]
+        f.attrs["format_version"] = 2
+    before = _md5(out)
+    old = load_dataset(out)
+    assert list(old.certificate) == ["unaudited"] * 3 and np.isnan(old.nash_gap_bound).all()
+    assert old.summary()["certificates"] == {"unaudited": 3}
+    with pytest.raises(ValueError, match=r"format version 2 .* cannot be resumed or extended"):
+        generate_dataset(game, out, n=3, seed=0, workers=1, progress=False)
+    assert _md5(out) == before
+
+
+def test_a_failed_overwrite_keeps_the_old_file(tmp_path, monkeypatch):
+    game = so.get_case("two-region")
+    out = tmp_path / "d.h5"
+    generate_dataset(game, out, n=2, seed=0, workers=1, progress=False)
+    before = _md5(out)
+    import swarmocp.dataset.generate as gen
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+        yield  # pragma: no cover
+
+    monkeypatch.setattr(gen, "_run_serial", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        generate_dataset(game, out, n=2, seed=1, workers=1, progress=False, overwrite=True)
+    assert _md5(out) == before
+    assert not journal_path(out).exists() and not (tmp_path / "d.h5.lock").exists()

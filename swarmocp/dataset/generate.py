@@ -598,9 +598,9 @@ def _generate_locked(game, out, meta, store, jdir, x1, x2, grid, *, n, workers, 
             checkpoint()
     except BaseException:
         try:
-            if solved or from_journal or (existed and overwrite):
+            if solved or from_journal:
                 checkpoint()  # keep what finished; the journal covers a failure here
-            elif not jdir_existed:  # nothing done, nothing to keep: leave no empty files
+            elif not jdir_existed:  # nothing new: leave the file as it was, no empty files
                 shutil.rmtree(jdir, ignore_errors=True)
         finally:
             bar.close()
