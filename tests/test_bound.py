@@ -172,8 +172,8 @@ def test_high_temperature_short_horizon_is_proved_by_the_vertex_range_test():
     r = best_response_bound(game, x1[1], res.x2[-1], lower=float(res.payoffs[0]))
     assert r.convex and r.proved, r.reason
     assert br.payoff - 1e-12 <= r.upper <= br.payoff + 1e-5
-    # state 0 reaches a state with alpha * range > 2: refused at once
-    r0 = best_response_bound(game, x1[0], x2[0])
+    # against an opponent concentrated on one region, alpha * range(x - y) > 2: refused
+    r0 = best_response_bound(game, x1[0], np.eye(4)[0])
     assert not r0.convex and not r0.proved and r0.upper == np.inf
 
 
