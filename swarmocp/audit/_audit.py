@@ -48,7 +48,9 @@ class AuditOptions:
     tol : float
         IPOPT's convergence tolerance.
     substeps : int
-        RK4 steps per interval of the NLP's integrator (it only guides IPOPT).
+        Steps per interval of the NLP's integrator (it only guides IPOPT).
+    order : int
+        Order of the truncated exponential series of each step (4: RK4).
     refine : int
         After the uniform-grid solves, this many of the best distinct solutions
         (and the given schedules) are solved again with free interval lengths (in
@@ -63,7 +65,8 @@ class AuditOptions:
     seed: int = 0
     max_iter: int = 300
     tol: float = 1e-10
-    substeps: int = 2
+    substeps: int = 1
+    order: int = 8
     refine: int = 3
     stretch: float = 4.0
 
@@ -74,6 +77,7 @@ class AuditOptions:
         _check_int("max_iter", self.max_iter, 1)
         _check_int("substeps", self.substeps, 1)
         _check_int("refine", self.refine, 0)
+        _check_int("order", self.order, 1)
         for name, low in (("tol", 0.0), ("stretch", 1.0)):
             v = getattr(self, name)
             if (isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
@@ -81,7 +85,8 @@ class AuditOptions:
                 bound = "> 0" if low == 0.0 else f">= {low:g}"
                 raise ValueError(f"`{name}` must be a finite number {bound}; got {v!r}")
             object.__setattr__(self, name, float(v))
-        for name in ("n_intervals", "starts", "seed", "max_iter", "substeps", "refine"):
+        for name in ("n_intervals", "starts", "seed", "max_iter", "substeps", "order",
+                     "refine"):
             object.__setattr__(self, name, int(getattr(self, name)))
 
 
@@ -336,7 +341,7 @@ def _search(game: SwarmGame, player: int, x0: np.ndarray, Y: np.ndarray, w: np.n
         return v1, hs, Us
 
     common_nlp = dict(n_intervals=N, n_mix=Y.shape[0], substeps=opts.substeps,
-                      stretch=opts.stretch, max_iter=opts.max_iter, tol=opts.tol)
+                      order=opts.order, stretch=opts.stretch, max_iter=opts.max_iter, tol=opts.tol)
     fixed = shooting_nlp(game, free_times=False, **common_nlp)
     phase1 = []
     for label, t_given, u_given in given:  # the given schedules, judged on their own grids

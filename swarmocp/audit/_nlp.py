@@ -12,9 +12,13 @@ for a mixed one). The NLP:
   ``h_k in [0, stretch T / N]`` with ``sum_k h_k = T`` (so the switching times
   are free; otherwise the lengths are parameters, ``T / N`` in the audit);
 * constraints: continuity ``X_{k+1} = F(X_k, u_k, h_k)``, where ``F`` is
-  ``substeps`` classical RK4 steps of the linear ODE. CasADi's ``expm`` needs
-  the SLICOT plugin, which the pip wheel does not ship, so RK4 it is; the
-  integrator only guides IPOPT, every result is re-simulated exactly;
+  ``substeps`` steps of the matrix exponential's Taylor series truncated at
+  ``order`` (order 4 is classical RK4 for this linear ODE). CasADi's ``expm``
+  needs the SLICOT plugin, which the pip wheel does not ship. The order matters:
+  with RK4 and free interval lengths IPOPT learnt to exploit the integrator's
+  error on long intervals (a model gain of 1e-5 that the exact payoff did not
+  have); at order 8 the error is ~1e-12 on the longest allowed interval. The
+  integrator only guides IPOPT: every result is re-simulated exactly;
 * objective: ``-phi(X_N)``, the Boltzmann payoff from :func:`swarmocp.symbolic`.
 
 The built solver is cached per (game, grid, mixture size, IPOPT options), so
@@ -39,7 +43,7 @@ CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 _CACHE: dict[tuple[Any, ...], ShootingNLP] = {}
 _CACHE_SIZE = 32
-_LENGTH_PULL = 1e-7
+_LENGTH_PULL = 1e-9
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -114,7 +118,7 @@ class ShootingNLP:
 
 
 def _build(game: SwarmGame, n_intervals: int, n_mix: int, free_times: bool, substeps: int,
-           stretch: float, max_iter: int, tol: float) -> ShootingNLP:
+           order: int, stretch: float, max_iter: int, tol: float) -> ShootingNLP:
     """Build the NLP (uncached)."""
     M, E, N = game.n_vertices, game.n_edges, n_intervals
     T = game.horizon
@@ -129,12 +133,11 @@ def _build(game: SwarmGame, n_intervals: int, n_mix: int, free_times: bool, subs
         A = A + u[e] * ca.DM(B[e])
     dt = h / substeps
     z = x
-    for _ in range(substeps):  # classical RK4 of the linear ODE dz/dt = A z
-        k1 = A @ z
-        k2 = A @ (z + dt / 2 * k1)
-        k3 = A @ (z + dt / 2 * k2)
-        k4 = A @ (z + dt * k3)
-        z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    for _ in range(substeps):  # z <- sum_j (dt A)^j z / j!, j <= order (Horner)
+        y = z
+        for j in range(order, 0, -1):
+            y = z + (dt / j) * (A @ y)
+        z = y
     step = ca.Function("audit_step", [x, u, h], [z])
 
     x0 = ca.SX.sym("x0", M)
@@ -157,7 +160,8 @@ def _build(game: SwarmGame, n_intervals: int, n_mix: int, free_times: bool, subs
         zvars.insert(0, H)
         g.append(ca.sum1(H) - T)
         # lengths are free where neighbouring controls agree: a tiny pull towards T / N
-        # removes that flat direction (it moves a switching time by ~1e-5 T, at most)
+        # removes that flat direction (1e-7 already cost 1e-5 of exact payoff on a
+        # four-region state; 1e-9 did not, and halves IPOPT's iterations against none)
         f = f + _LENGTH_PULL * ca.sumsqr(H * (N / T) - 1)
     else:
         p.append(H)
@@ -177,15 +181,16 @@ def _build(game: SwarmGame, n_intervals: int, n_mix: int, free_times: bool, subs
 
 
 def shooting_nlp(game: SwarmGame, *, n_intervals: int, n_mix: int, free_times: bool,
-                 substeps: int, stretch: float, max_iter: int, tol: float) -> ShootingNLP:
+                 substeps: int, order: int, stretch: float, max_iter: int, tol: float
+                 ) -> ShootingNLP:
     """The cached NLP of ``game`` for these grid and solver settings (built on first use)."""
-    key = (game, n_intervals, n_mix, free_times, substeps, stretch, max_iter, tol)
+    key = (game, n_intervals, n_mix, free_times, substeps, order, stretch, max_iter, tol)
     hit = _CACHE.get(key)
     if hit is None:
         if len(_CACHE) >= _CACHE_SIZE:
             _CACHE.pop(next(iter(_CACHE)))
-        hit = _CACHE[key] = _build(game, n_intervals, n_mix, free_times, substeps, stretch,
-                                   max_iter, tol)
+        hit = _CACHE[key] = _build(game, n_intervals, n_mix, free_times, substeps, order,
+                                   stretch, max_iter, tol)
     return hit
 
 
