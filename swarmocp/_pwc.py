@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .game import SwarmGame
+from .policy import OpenLoopSchedule
 
 __all__ = [
     "backward",
@@ -19,6 +20,7 @@ __all__ = [
     "flows",
     "forward",
     "merge_times",
+    "pair_schedule",
     "resample",
     "switching_times",
 ]
@@ -85,6 +87,27 @@ def resample(times: np.ndarray, u: np.ndarray, new_times: np.ndarray) -> np.ndar
     mids = 0.5 * (new_times[:-1] + new_times[1:])
     k = np.clip(np.searchsorted(times, mids, side="right") - 1, 0, len(times) - 2)
     return np.asarray(u, dtype=float)[k]
+
+
+def pair_schedule(times_a: np.ndarray, u_a: np.ndarray, times_b: np.ndarray,
+                  u_b: np.ndarray) -> OpenLoopSchedule:
+    """Two players' piecewise-constant controls as one schedule on their merged grid.
+
+    Parameters
+    ----------
+    times_a, times_b : ndarray, shapes (Ka+1,), (Kb+1,)
+        Interval boundaries of player 1's and player 2's controls.
+    u_a, u_b : ndarray, shapes (Ka, E), (Kb, E)
+        The controls, one row per interval.
+
+    Returns
+    -------
+    OpenLoopSchedule
+        ``times`` = :func:`merge_times` of both grids, ``u1``, ``u2`` resampled onto it.
+    """
+    grid = merge_times(times_a, times_b)
+    return OpenLoopSchedule(times=grid, u1=resample(times_a, u_a, grid),
+                            u2=resample(times_b, u_b, grid))
 
 
 def switching_times(times: np.ndarray, u: np.ndarray, tol: float = 1e-12) -> list[np.ndarray]:

@@ -19,10 +19,10 @@ from swarmocp import (
     simulate,
     solve_open_loop,
 )
+from swarmocp.bimatrix import solve_bimatrix
 from swarmocp.cli import main
 from swarmocp.groundtruth import restart_guesses
 from swarmocp.groundtruth._bestresponse import _OBJ_MEMO, clear_memo
-from swarmocp.groundtruth._equilibrium import solve_bimatrix
 from swarmocp.groundtruth._sweep import _MEMO, extremal_control
 
 
@@ -401,3 +401,149 @@ def test_results_do_not_depend_on_the_memo():
     np.testing.assert_array_equal(cold.payoffs, warm.payoffs)
     np.testing.assert_array_equal(cold.schedule.times, warm.schedule.times)
     np.testing.assert_array_equal(cold.schedule.u1, warm.schedule.u1)
+
+
+# --------------------------------------------------------------------------- options records
+@pytest.mark.parametrize("key,value,match", [
+    ("tol", -1.0, "`tol` must be a positive number"),
+    ("tol", float("nan"), "`tol` must be a positive number"),
+    ("tol", True, "`tol` must be a positive number"),
+    ("guesses", ("magic",), "`guesses` must be a non-empty sequence"),
+    ("guesses", (), "`guesses` must be a non-empty sequence"),
+    ("certify", "yes", "`certify` must be true or false"),
+    ("max_rounds", 0, "`max_rounds` must be an integer >= 1"),
+    ("restarts", -1, "`restarts` must be an integer >= 0"),
+    ("seed", -1, "`seed` must be an integer >= 0"),
+    ("double_oracle", 1, "`double_oracle` must be true or false"),
+    ("max_oracle", 0, "`max_oracle` must be an integer >= 1"),
+    ("pmp_max_iter", 1.5, "`pmp_max_iter` must be an integer >= 0"),
+    ("output_points", 1, "`output_points` must be an integer >= 2"),
+    ("br_options", {"n_intervals": 0}, "`n_intervals` must be an integer >= 1"),
+    ("br_options", {"nope": 1}, "unknown br_options"),
+    ("br_options", 3, "`br_options` must be a BestResponseOptions"),
+    ("bvp_options", {"n_nodes": 1}, "`n_nodes` must be an integer >= 2"),
+    ("bvp_options", {"max_nodes": 0}, "`max_nodes` must be an integer >= 2"),
+    ("bvp_options", {"tol": 0.0}, "`tol` must be a positive number"),
+    ("bvp_options", {"sharpness": ()}, "`sharpness` must be a non-empty sequence"),
+    ("bvp_options", {"scale_sharpness": "no"}, "`scale_sharpness` must be true or false"),
+    ("bvp_options", {"nope": 1}, "unknown bvp_options"),
+    ("casadi_options", {"substeps": 0}, "`substeps` must be an integer >= 1"),
+    ("casadi_options", {"sharpness": (1.0, -1.0)}, "`sharpness` must be a non-empty"),
+    ("casadi_options", {"tol": -1}, "`tol` must be a positive number"),
+    ("casadi_options", {"nope": 1}, "unknown casadi_options"),
+    ("tolerance", 1e-3, "unknown option"),
+])
+def test_solve_options_are_validated(key, value, match):
+    from swarmocp.groundtruth import SolveOptions
+
+    with pytest.raises(ValueError, match=match):
+        SolveOptions.coerce(**{key: value})
+    game = get_case("two-region")
+    with pytest.raises(ValueError, match=match):
+        solve_open_loop(game, [0.3, 0.7], [0.6, 0.4], **{key: value})
+
+
+def test_solve_options_record_and_keywords_agree():
+    from swarmocp.groundtruth import (
+        BestResponseOptions,
+        CasadiOptions,
+        CollocationOptions,
+        SolveOptions,
+    )
+
+    opts = SolveOptions.coerce(tol=1e-6, guesses="gradient", br_options={"n_intervals": 12},
+                               bvp_options={"n_nodes": 51}, casadi_options={"substeps": 2})
+    assert opts.guesses == ("gradient",)
+    assert opts.best_response == BestResponseOptions(n_intervals=12)
+    assert opts.collocation == CollocationOptions(n_nodes=51)
+    assert opts.casadi == CasadiOptions(substeps=2)
+    assert SolveOptions(best_response={"n_intervals": 12}).best_response == opts.best_response
+    assert opts.replace(tol=1e-5).tol == 1e-5 and opts.tol == 1e-6  # frozen: a copy
+    with pytest.raises(AttributeError):
+        opts.tol = 1.0  # type: ignore[misc]
+    assert SolveOptions().restarts_for("shooting") == 40
+    assert SolveOptions().restarts_for("casadi") == 0
+    assert SolveOptions(restarts=3).restarts_for("solve_bvp") == 3
+    with pytest.raises(TypeError, match="options"):
+        SolveOptions.coerce(3)
+    game = get_case("two-region")
+    a = solve_open_loop(game, [0.3, 0.7], [0.6, 0.4], tol=1e-6, br_options={"n_intervals": 12})
+    b = solve_open_loop(game, [0.3, 0.7], [0.6, 0.4],
+                        options=SolveOptions(tol=1e-6,
+                                             best_response=BestResponseOptions(n_intervals=12)))
+    np.testing.assert_array_equal(a.payoffs, b.payoffs)
+    np.testing.assert_array_equal(a.schedule.times, b.schedule.times)
+    assert a.status == b.status and a.message == b.message
+
+
+def test_status_tables_are_complete_and_codes_are_stable():
+    from swarmocp.groundtruth import (
+        CANDIDATE_MESSAGES,
+        ITERATION_MESSAGES,
+        STATUS_MESSAGES,
+        CandidateStatus,
+        IterationStatus,
+    )
+
+    # datasets store Status by number: the codes never move (2 is retired)
+    assert {s.name: int(s) for s in Status} == {
+        "CERTIFIED_PURE": 0, "CERTIFIED_MIXED": 1, "ITERATION_LIMIT": 3,
+        "BEST_RESPONSE_CYCLE": 4, "NOT_CERTIFIED": 5, "NUMERICAL_ERROR": 6}
+    assert set(STATUS_MESSAGES) == set(Status)
+    assert set(CANDIDATE_MESSAGES) == set(CandidateStatus)
+    assert set(ITERATION_MESSAGES) == set(IterationStatus)
+    # solve_bvp's own codes 0-3 keep their meaning
+    assert [int(CandidateStatus[n]) for n in ("CONVERGED", "MAX_NODES", "SINGULAR_JACOBIAN",
+                                              "BC_TOLERANCE")] == [0, 1, 2, 3]
+
+
+def test_certificate_fields_and_candidate_records():
+    from swarmocp.groundtruth import Candidate, CandidateStatus
+    from swarmocp.groundtruth._shooting import initial_guess, shoot
+
+    game = get_case("two-region")
+    r = solve_open_loop(game, [0.3, 0.7], [0.6, 0.4])
+    assert r.certificate == "searched" and np.isnan(r.nash_gap_bound)
+    assert all(a.certificate == "searched" for a in r.alternatives)
+    fail = solve_open_loop(game, [0.3, 0.7], [0.6, 0.4], certify=False, guesses="hold",
+                           pmp_max_iter=0)
+    assert fail.certificate == ("searched" if fail.success else "none")
+    s1, s2 = initial_guess(game, np.array([0.3, 0.7]), np.array([0.6, 0.4]), "gradient")
+    out = shoot(game, np.array([0.3, 0.7]), np.array([0.6, 0.4]), s1, s2, max_iter=1)
+    assert isinstance(out, Candidate) and out.method == "shooting"
+    assert out.status == (CandidateStatus.CONVERGED if out.converged
+                          else CandidateStatus.NOT_CONVERGED)
+    with pytest.raises(ValueError, match="certificate"):
+        type(r)(success=False, status=Status.NOT_CERTIFIED, message="", certificate="maybe")
+
+
+def test_internal_bugs_raise_and_numerical_errors_are_results(monkeypatch):
+    """Only the expected numerical failures become NUMERICAL_ERROR; a bug raises."""
+    import swarmocp.groundtruth._solve as solve_mod
+
+    game = get_case("two-region")
+
+    def linalg(*args, **kwargs):
+        raise np.linalg.LinAlgError("SVD did not converge")
+
+    monkeypatch.setattr(solve_mod, "shoot", linalg)
+    r = solve_open_loop(game, [0.3, 0.7], [0.6, 0.4])
+    assert r.status == Status.NUMERICAL_ERROR and "LinAlgError" in r.message
+    assert not r.success and r.certificate == "none"
+
+    def bug(*args, **kwargs):
+        raise KeyError("a bug in our own code")
+
+    monkeypatch.setattr(solve_mod, "shoot", bug)
+    with pytest.raises(KeyError):
+        solve_open_loop(game, [0.3, 0.7], [0.6, 0.4])
+
+
+def test_pair_schedule_merges_both_grids():
+    from swarmocp._pwc import pair_schedule
+
+    s = pair_schedule(np.array([0.0, 1.0, 2.0]), np.array([[0.0], [1.0]]),
+                      np.array([0.0, 0.5, 2.0]), np.array([[1.0], [0.0]]))
+    np.testing.assert_array_equal(s.times, [0.0, 0.5, 1.0, 2.0])
+    np.testing.assert_array_equal(s.u1[:, 0], [0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(s.u2[:, 0], [1.0, 0.0, 0.0])

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from swarmocp import Status, get_case, sample_states, simulate, solve_open_loop
+from swarmocp.groundtruth import CandidateStatus, CasadiOptions
 from swarmocp.groundtruth._multishoot import multiple_shooting_candidate
 from swarmocp.groundtruth._shooting import initial_guess
 
@@ -47,7 +48,8 @@ def test_smoothed_solve_that_fails_says_so():
     s1, s2 = initial_guess(game, x1[1], x2[1], "hold")
     opts = dict(sharpness=(1e7,), n_intervals=5, substeps=1)
     out = multiple_shooting_candidate(game, x1[1], x2[1], s1, s2, **opts)
-    assert not out.converged and out.status != 0
+    assert not out.converged and out.status == CandidateStatus.NOT_CONVERGED
+    assert out.method == "casadi" and out.n_nodes == 6
     assert "stage 1" in out.message and "did not converge" in out.message
     lo, hi = game.graph.u_min_array, game.graph.u_max_array
     for s in (out.s1, out.s2):
@@ -73,3 +75,21 @@ def test_casadi_options_are_validated():
         solve_open_loop(game, x, x[::-1], method="casadi", casadi_options=3)
     r = solve_open_loop(game, x, x[::-1], method="casadi")
     assert r.diagnostics["restarts_used"] == 0  # off by default for this method
+
+
+@pytest.mark.parametrize("fields,match", [
+    ({"n_intervals": 0}, "`n_intervals` must be an integer >= 1"),
+    ({"substeps": True}, "`substeps` must be an integer >= 1"),
+    ({"solver": "no-such-plugin"}, "`solver` must name a CasADi rootfinder"),
+    ({"solver": 3}, "`solver` must name a CasADi rootfinder"),
+    ({"sharpness": "abc"}, "`sharpness` must be a non-empty sequence"),
+    ({"tol": float("inf")}, "`tol` must be a positive number"),
+    ({"scale_sharpness": 1}, "`scale_sharpness` must be true or false"),
+])
+def test_casadi_options_record_is_validated(fields, match):
+    with pytest.raises(ValueError, match=match):
+        CasadiOptions(**fields)
+    with pytest.raises(ValueError, match=match):
+        CasadiOptions.coerce(fields)
+    opts = CasadiOptions(sharpness=[10, 100])
+    assert opts.sharpness == (10.0, 100.0) and opts.replace(substeps=2).substeps == 2

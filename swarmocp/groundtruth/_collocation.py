@@ -18,6 +18,7 @@ states and those of its exact bang-bang version.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,13 +30,58 @@ from ..game import SwarmGame
 from ..policy import OpenLoopSchedule
 from ..simulate import costates, simulate
 from ..symbolic import symbolic
+from ._candidate import Candidate, CandidateStatus, bvp_status
+from ._checks import check_bool, check_int, check_positive, check_sharpness, coerce_record
 from ._strategy import Strategy
 from ._sweep import extremal_control
 
-__all__ = ["DEFAULT_SHARPNESS", "BVPOutcome", "bvp_candidate", "exact_pair", "guess_mesh"]
+__all__ = ["DEFAULT_SHARPNESS", "CollocationOptions", "bvp_candidate", "exact_pair",
+           "guess_mesh"]
 
 #: Continuation schedule of the smoothed law's sharpness (times the inverse switching scale).
 DEFAULT_SHARPNESS = (10.0, 30.0, 100.0, 300.0, 1000.0)
+
+@dataclass(frozen=True, kw_only=True)
+class CollocationOptions:
+    """Settings of scipy collocation on the smoothed BVP (method ``"solve_bvp"``).
+
+    Attributes
+    ----------
+    sharpness : tuple of float, default :data:`DEFAULT_SHARPNESS`
+        Continuation stages of ``k``.
+    scale_sharpness : bool, default True
+        Divide each ``k`` by the guess's typical ``|sigma|`` (ten-region's are ~1e-3,
+        so a fixed ``k`` would stay soft there).
+    n_nodes : int, default 101
+        Initial mesh points (at least 2).
+    tol : float, default 1e-6
+        ``tol`` of :func:`scipy.integrate.solve_bvp`.
+    max_nodes : int, default 3000
+        ``max_nodes`` of :func:`scipy.integrate.solve_bvp`.
+    """
+
+    sharpness: tuple[float, ...] = DEFAULT_SHARPNESS
+    scale_sharpness: bool = True
+    n_nodes: int = 101
+    tol: float = 1e-6
+    max_nodes: int = 3000
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sharpness", check_sharpness("sharpness", self.sharpness))
+        check_bool("scale_sharpness", self.scale_sharpness)
+        check_int("n_nodes", self.n_nodes, 2)
+        check_positive("tol", self.tol)
+        check_int("max_nodes", self.max_nodes, 2)
+
+    @classmethod
+    def coerce(cls, value: CollocationOptions | dict[str, Any] | None) -> CollocationOptions:
+        """``value`` as options: an instance, a dict of fields, or None (the defaults)."""
+        return coerce_record(cls, value, "bvp_options")
+
+    def replace(self, **changes: Any) -> CollocationOptions:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
 
 _MAPS: dict[tuple[Any, str, int], Any] = {}
 
@@ -51,37 +97,36 @@ def _mapped(game: SwarmGame, name: str, n: int) -> Any:
     return f
 
 
-@dataclass
-class BVPOutcome:
-    converged: bool
-    s1: Strategy
-    s2: Strategy
-    iterations: int
-    residual: float
-    status: int
-    message: str
-    sharpness: float
-    n_nodes: int
-
-
 def bvp_candidate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy,
-                  s2: Strategy, *, sharpness: tuple[float, ...] = DEFAULT_SHARPNESS,
-                  scale_sharpness: bool = True, n_nodes: int = 101, tol: float = 1e-6,
-                  max_nodes: int = 3000) -> BVPOutcome:
+                  s2: Strategy, *, options: CollocationOptions | dict[str, Any] | None = None,
+                  **fields: Any) -> Candidate:
     """Solve the smoothed PMP BVP by collocation from the guess ``(s1, s2)``.
 
     Parameters
     ----------
-    sharpness : tuple of float
-        Continuation stages of ``k``.
-    scale_sharpness : bool
-        Divide each ``k`` by the magnitude of the guess's switching functions
-        (ten-region's are ~1e-3, so a fixed ``k`` would stay soft there).
-    n_nodes : int
-        Initial mesh points.
-    tol, max_nodes
-        Passed to :func:`scipy.integrate.solve_bvp`.
+    game : SwarmGame
+    x1_0, x2_0 : ndarray, shape (M,)
+        Initial densities.
+    s1, s2 : Strategy
+        The guess pair (its exact rollout and costates are the initial mesh values).
+    options : CollocationOptions or dict, optional
+        Sharpness continuation, initial mesh, ``solve_bvp``'s ``tol`` and ``max_nodes``.
+    **fields
+        Individual fields of :class:`CollocationOptions`, applied on top of ``options``.
+
+    Returns
+    -------
+    Candidate
+        ``converged`` only if every continuation stage converged; ``status`` is
+        ``solve_bvp``'s code (:class:`CandidateStatus` 0-3), SOLVER_ERROR if it raised on
+        numerical trouble, NOT_CONVERGED for a non-finite solution. The strategies are
+        the exact bang-bang controls of the last converged stage's terminal costates.
     """
+    opts = CollocationOptions.coerce(options)
+    if fields:
+        opts = CollocationOptions.coerce({**dataclasses.asdict(opts), **fields})
+    sharpness, n_nodes, tol, max_nodes = opts.sharpness, opts.n_nodes, opts.tol, opts.max_nodes
+    scale_sharpness = opts.scale_sharpness
     M = game.n_vertices
     sym = symbolic(game)
     t = np.linspace(0.0, game.horizon, n_nodes)
@@ -94,7 +139,7 @@ def bvp_candidate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strat
                                yb[2 * M:3 * M] - np.asarray(c1).ravel(),
                                yb[3 * M:] - np.asarray(c2).ravel()])
 
-    status, message, iterations, k = 0, "not run", 0, float("nan")
+    status, message, iterations, k = CandidateStatus.CONVERGED, "not run", 0, float("nan")
     converged = False
     mesh = t
     for stage, k0 in enumerate(sharpness):
@@ -112,16 +157,23 @@ def bvp_candidate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strat
             sol = solve_bvp(fun, lambda a, b: bc(a, b), mesh, y, fun_jac=jac, tol=tol,
                             max_nodes=max_nodes)
         except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
-            status, message = -1, f"solve_bvp raised {type(exc).__name__}: {exc}"
+            status = CandidateStatus.SOLVER_ERROR
+            message = f"solve_bvp raised {type(exc).__name__}: {exc}"
             break
         iterations += int(getattr(sol, "niter", 0))
-        status, message = int(sol.status), str(sol.message)
-        if sol.status != 0 or not np.all(np.isfinite(sol.y)):
+        status, message = bvp_status(sol.status), str(sol.message)
+        if status != CandidateStatus.CONVERGED:
+            break
+        if not np.all(np.isfinite(sol.y)):
+            status = CandidateStatus.NOT_CONVERGED
+            message = f"stage {stage + 1} (k = {k:.3g}): non-finite solution"
             break
         mesh, y = sol.x, sol.y
         converged = stage == len(sharpness) - 1
     n1, n2, residual = exact_pair(game, x1_0, x2_0, y[:, -1], "solve_bvp")
-    return BVPOutcome(converged, n1, n2, iterations, residual, status, message, k, mesh.size)
+    return Candidate(s1=n1, s2=n2, converged=converged, iterations=iterations,
+                     residual=residual, status=status, message=message, method="solve_bvp",
+                     sharpness=k, n_nodes=int(mesh.size))
 
 
 def guess_mesh(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy,

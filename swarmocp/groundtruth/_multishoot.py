@@ -15,7 +15,7 @@ method ``"casadi"`` of :func:`swarmocp.solve_open_loop` (the default,
   in the ``4 M (N + 1)`` unknowns, solved by a CasADi ``rootfinder``
   (Newton, exact sparse Jacobian by algorithmic differentiation);
 * continuation in the sharpness ``k`` (the schedule of
-  :data:`swarmocp.bvp.DEFAULT_SHARPNESS`, scaled by the guess's switching
+  :data:`~swarmocp.groundtruth._options.DEFAULT_SHARPNESS`, scaled by the guess's switching
   functions), each stage warm-started from the last.
 
 As for ``solve_bvp``, a converged smoothed solution is never trusted as it
@@ -27,6 +27,9 @@ and certifies it.
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import casadi as ca
@@ -34,10 +37,12 @@ import numpy as np
 
 from ..game import SwarmGame
 from ..symbolic import symbolic
-from ._collocation import DEFAULT_SHARPNESS, BVPOutcome, exact_pair, guess_mesh
+from ._candidate import Candidate, CandidateStatus
+from ._checks import check_bool, check_int, check_positive, check_sharpness, coerce_record
+from ._collocation import DEFAULT_SHARPNESS, exact_pair, guess_mesh
 from ._strategy import Strategy
 
-__all__ = ["OPTIONS", "check_options", "multiple_shooting_candidate"]
+__all__ = ["CasadiOptions", "multiple_shooting_candidate"]
 
 _SOLVERS: dict[tuple[Any, int, int, str], Any] = {}
 
@@ -85,76 +90,98 @@ def _rootfinder(game: SwarmGame, n_intervals: int, substeps: int, solver: str
     return rf, G
 
 
-OPTIONS = ("sharpness", "scale_sharpness", "n_intervals", "substeps", "solver", "tol")
+@lru_cache(maxsize=16)
+def _has_rootfinder(solver: str) -> bool:
+    return bool(ca.has_rootfinder(solver))
 
 
-def check_options(options: dict[str, Any]) -> None:
-    """Raise a ValueError naming the first bad entry of ``casadi_options``."""
-    unknown = set(options) - set(OPTIONS)
-    if unknown:
-        raise ValueError(f"unknown casadi_options {sorted(unknown)}; expected some of "
-                         f"{list(OPTIONS)}")
-    for key in ("n_intervals", "substeps"):
-        v = options.get(key, 1)
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ValueError(f"`{key}` must be a positive integer; got {v!r}")
-    solver = options.get("solver", "newton")
-    if not isinstance(solver, str) or not ca.has_rootfinder(solver):
-        raise ValueError(f"`solver` must name a CasADi rootfinder plugin (e.g. 'newton'); "
-                         f"got {solver!r}")
-    sharp = options.get("sharpness", DEFAULT_SHARPNESS)
-    try:
-        ok = len(sharp) > 0 and all(float(k) > 0 and np.isfinite(float(k)) for k in sharp)
-    except (TypeError, ValueError):
-        ok = False
-    if not ok:
-        raise ValueError(f"`sharpness` must be a non-empty sequence of positive numbers; "
-                         f"got {sharp!r}")
-    tol = options.get("tol", 1.0)
-    if isinstance(tol, bool) or not isinstance(tol, int | float) or not tol > 0:
-        raise ValueError(f"`tol` must be a positive number; got {tol!r}")
-    if not isinstance(options.get("scale_sharpness", True), bool):
-        raise ValueError(f"`scale_sharpness` must be true or false; got "
-                         f"{options['scale_sharpness']!r}")
+@dataclass(frozen=True, kw_only=True)
+class CasadiOptions:
+    """Settings of CasADi multiple shooting (method ``"casadi"``; docs/ground_truth.md).
+
+    Attributes
+    ----------
+    sharpness : tuple of float, default :data:`DEFAULT_SHARPNESS`
+        Continuation stages of the smoothed law's sharpness ``k``.
+    scale_sharpness : bool, default True
+        Divide each ``k`` by the guess's typical ``|sigma|`` (90th percentile).
+    n_intervals : int, default 25
+        Shooting intervals (uniform on ``[0, T]``).
+    substeps : int, default 4
+        RK4 steps per interval.
+    solver : str, default "newton"
+        CasADi rootfinder plugin (``"newton"``, ``"kinsol"``, ...).
+    tol : float, default 1e-8
+        A stage converged when the largest equation residual is at most ``tol``.
+    """
+
+    sharpness: tuple[float, ...] = DEFAULT_SHARPNESS
+    scale_sharpness: bool = True
+    n_intervals: int = 25
+    substeps: int = 4
+    solver: str = "newton"
+    tol: float = 1e-8
+
+    def __post_init__(self) -> None:
+        check_int("n_intervals", self.n_intervals, 1)
+        check_int("substeps", self.substeps, 1)
+        if not isinstance(self.solver, str) or not _has_rootfinder(self.solver):
+            raise ValueError(f"`solver` must name a CasADi rootfinder plugin (e.g. 'newton'); "
+                             f"got {self.solver!r}")
+        object.__setattr__(self, "sharpness", check_sharpness("sharpness", self.sharpness))
+        check_positive("tol", self.tol)
+        check_bool("scale_sharpness", self.scale_sharpness)
+
+    @classmethod
+    def coerce(cls, value: CasadiOptions | dict[str, Any] | None) -> CasadiOptions:
+        """``value`` as options: an instance, a dict of fields, or None (the defaults)."""
+        return coerce_record(cls, value, "casadi_options")
+
+    def replace(self, **changes: Any) -> CasadiOptions:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
 
 
 def multiple_shooting_candidate(
     game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy, s2: Strategy, *,
-    sharpness: tuple[float, ...] = DEFAULT_SHARPNESS, scale_sharpness: bool = True,
-    n_intervals: int = 25, substeps: int = 4, solver: str = "newton", tol: float = 1e-8,
-) -> BVPOutcome:
+    options: CasadiOptions | dict[str, Any] | None = None, **fields: Any,
+) -> Candidate:
     """Solve the smoothed PMP BVP by CasADi multiple shooting from the guess ``(s1, s2)``.
 
     Parameters
     ----------
-    sharpness, scale_sharpness
-        Continuation stages of ``k``, divided by the guess's typical switching
-        function when ``scale_sharpness`` (as in :func:`swarmocp.bvp.bvp_candidate`).
-    n_intervals : int
-        Shooting intervals (uniform on ``[0, T]``).
-    substeps : int
-        RK4 steps per interval.
-    solver : str
-        CasADi rootfinder plugin (``"newton"``, ``"kinsol"``, ...).
-    tol : float
-        A stage counts as converged when the largest equation residual is below ``tol``.
+    game : SwarmGame
+    x1_0, x2_0 : ndarray, shape (M,)
+        Initial densities.
+    s1, s2 : Strategy
+        The guess pair (its exact rollout and costates start the nodes).
+    options : CasadiOptions or dict, optional
+        Sharpness continuation (``sharpness``, ``scale_sharpness``, as in
+        :func:`~swarmocp.groundtruth._collocation.bvp_candidate`), the grid
+        (``n_intervals`` uniform intervals of ``substeps`` RK4 steps), the rootfinder
+        plugin ``solver`` and the stage tolerance ``tol`` on the largest equation residual.
+    **fields
+        Individual fields of :class:`CasadiOptions`, applied on top of ``options``.
 
     Returns
     -------
-    BVPOutcome
-        ``converged`` only if every continuation stage converged; the strategies
-        are the exact bang-bang controls of the last converged stage's terminal
-        costates (of the guess when none converged). Never raises for numerical
-        trouble.
+    Candidate
+        ``converged`` only if every continuation stage converged (status CONVERGED;
+        NOT_CONVERGED when a stage's residual stayed above ``tol``, SOLVER_ERROR when the
+        rootfinder raised); the strategies are the exact bang-bang controls of the last
+        converged stage's terminal costates (of the guess when none converged).
     """
-    check_options(dict(sharpness=sharpness, scale_sharpness=scale_sharpness,
-                       n_intervals=n_intervals, substeps=substeps, solver=solver, tol=tol))
+    opts = CasadiOptions.coerce(options)
+    if fields:
+        opts = CasadiOptions.coerce({**dataclasses.asdict(opts), **fields})
+    sharpness, scale_sharpness = opts.sharpness, opts.scale_sharpness
+    n_intervals, substeps, solver, tol = opts.n_intervals, opts.substeps, opts.solver, opts.tol
     M = game.n_vertices
     t = np.linspace(0.0, game.horizon, n_intervals + 1)
     y, sig_scale = guess_mesh(game, x1_0, x2_0, s1, s2, t, scale_sharpness)
     rf, G = _rootfinder(game, n_intervals, substeps, solver)
     w = y.T.ravel()  # node-major, as ca.reshape(w, 4M, N+1) reads it
-    status, message, iterations, k = 0, "not run", 0, float("nan")
+    status, message, iterations, k = CandidateStatus.CONVERGED, "not run", 0, float("nan")
     converged = False
     for stage, k0 in enumerate(sharpness):
         k = float(k0) / sig_scale
@@ -164,18 +191,20 @@ def multiple_shooting_candidate(
             stats = rf.stats()
             res = float(np.max(np.abs(np.asarray(G(w_new, p)))))
         except RuntimeError as exc:
-            status, message = -1, f"CasADi rootfinder raised: {exc}"
+            status, message = CandidateStatus.SOLVER_ERROR, f"CasADi rootfinder raised: {exc}"
             break
         iterations += int(stats.get("iter_count", stats.get("n_iter", 0)) or 0)
         if not (np.all(np.isfinite(w_new)) and res <= tol):
-            status = 1
+            status = CandidateStatus.NOT_CONVERGED
             message = (f"stage {stage + 1} (k = {k:.3g}) did not converge: residual {res:.2e}, "
                        f"rootfinder: {stats.get('return_status', 'unknown')}")
             break
         w = w_new
-        status, message = 0, f"converged at k = {k:.3g} (residual {res:.2e})"
+        status = CandidateStatus.CONVERGED
+        message = f"converged at k = {k:.3g} (residual {res:.2e})"
         converged = stage == len(sharpness) - 1
     yT = w.reshape(n_intervals + 1, 4 * M)[-1]
     n1, n2, residual = exact_pair(game, x1_0, x2_0, yT, "casadi")
-    return BVPOutcome(converged, n1, n2, iterations, residual, status, message, k,
-                      n_intervals + 1)
+    return Candidate(s1=n1, s2=n2, converged=converged, iterations=iterations,
+                     residual=residual, status=status, message=message, method="casadi",
+                     sharpness=k, n_nodes=n_intervals + 1)

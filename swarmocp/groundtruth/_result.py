@@ -14,11 +14,17 @@ __all__ = ["STATUS_MESSAGES", "OpenLoopResult", "Status"]
 
 
 class Status(IntEnum):
-    """Outcome of :func:`swarmocp.solve_open_loop`; ``success`` iff certified."""
+    """Outcome of :func:`swarmocp.solve_open_loop`; ``success`` iff certified.
+
+    The codes are stored by number in datasets. Code 2 (formerly
+    ``PMP_NOT_CONVERGED``) is retired and never reused: a PMP stage that does not
+    converge does not stop certification (best responses are iterated from its last
+    iterate, an admissible strategy pair), so a failed solve always fails at
+    certification, and its status says how.
+    """
 
     CERTIFIED_PURE = 0
     CERTIFIED_MIXED = 1
-    PMP_NOT_CONVERGED = 2
     ITERATION_LIMIT = 3
     BEST_RESPONSE_CYCLE = 4
     NOT_CERTIFIED = 5
@@ -29,13 +35,16 @@ STATUS_MESSAGES: dict[Status, str] = {
     Status.CERTIFIED_PURE: "certified pure open-loop Nash equilibrium (Nash gap below tolerance)",
     Status.CERTIFIED_MIXED: "certified mixed open-loop Nash equilibrium (double oracle; "
     "Nash gap of the mixture below tolerance)",
-    Status.PMP_NOT_CONVERGED: "the PMP boundary-value problem did not converge from any guess",
     Status.ITERATION_LIMIT: "iteration limit reached before the Nash gap fell below tolerance",
     Status.BEST_RESPONSE_CYCLE: "best responses cycle: no pure equilibrium found, and no mixed "
     "one certified (double oracle)",
     Status.NOT_CERTIFIED: "a candidate was found but its Nash gap is above tolerance",
     Status.NUMERICAL_ERROR: "a numerical error occurred (NaN/inf or a solver exception)",
 }
+
+
+_EQUILIBRIA = ("pure", "mixed", "none")
+_CERTIFICATES = ("proved", "searched", "none")
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -54,7 +63,14 @@ class OpenLoopResult:
         ``(J1, J2)`` of the returned equilibrium (expected payoffs if mixed;
         the best candidate's if not certified; NaN if none).
     nash_gap : float
-        ``max_i (BR_i - J_i)`` of the returned strategies (NaN if not computed).
+        ``max_i (BR_i - J_i)`` of the returned strategies (NaN if not computed): the best
+        deviation the best-response search found, a lower bound on the true gap.
+    nash_gap_bound : float
+        A proved upper bound on the Nash gap (NaN when none).
+    certificate : {"proved", "searched", "none"}
+        ``"searched"``: certified because the best deviation the search found
+        (``nash_gap``, a lower bound) is at most ``tol``; ``"proved"``:
+        ``nash_gap_bound <= tol`` proves it; ``"none"``: not certified.
     schedule : OpenLoopSchedule or None
         The pure equilibrium's controls (``t`` length K+1, ``u1``, ``u2`` K x E),
         one interval per bang-bang arc; re-simulating it with
@@ -84,6 +100,8 @@ class OpenLoopResult:
     equilibrium: str = "none"
     payoffs: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
     nash_gap: float = float("nan")
+    nash_gap_bound: float = float("nan")
+    certificate: str = "none"
     schedule: OpenLoopSchedule | None = None
     times: np.ndarray | None = None
     x1: np.ndarray | None = None
@@ -100,6 +118,14 @@ class OpenLoopResult:
     alternatives: list[OpenLoopResult] = field(default_factory=list)
     diagnostics: dict[str, Any] = field(default_factory=dict)
     wall_time: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.equilibrium not in _EQUILIBRIA:
+            raise ValueError(f"`equilibrium` must be one of {_EQUILIBRIA}; got "
+                             f"{self.equilibrium!r}")
+        if self.certificate not in _CERTIFICATES:
+            raise ValueError(f"`certificate` must be one of {_CERTIFICATES}; got "
+                             f"{self.certificate!r}")
 
     @property
     def certified(self) -> bool:

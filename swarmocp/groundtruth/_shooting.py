@@ -29,28 +29,17 @@ the controls at ``u_min``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from ..game import SwarmGame
 from ..policy import OpenLoopSchedule
+from ._candidate import Candidate, CandidateStatus
 from ._strategy import Strategy
 from ._sweep import extremal_control
 
-__all__ = ["ShootingOutcome", "initial_guess", "shoot"]
+__all__ = ["GUESSES", "initial_guess", "shoot"]
 
 GUESSES = ("gradient", "hold", "reverse")
-
-
-@dataclass
-class ShootingOutcome:
-    converged: bool
-    s1: Strategy
-    s2: Strategy
-    iterations: int
-    residual: float
-    message: str
 
 
 def _grads(game: SwarmGame, y1: np.ndarray, y2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -97,7 +86,7 @@ def initial_guess(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
 
 
 def shoot(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy, s2: Strategy, *,
-          max_iter: int = 40, atol: float = 1e-12, anderson: int = 4) -> ShootingOutcome:
+          max_iter: int = 40, atol: float = 1e-12, anderson: int = 4) -> Candidate:
     """Solve the PMP residual ``x_i(T) - y_i = 0`` from the pair ``(s1, s2)``.
 
     The Gauss-Seidel map ``G(y) = (x_1(T), x_2(T))`` (player 2 answers player
@@ -106,8 +95,11 @@ def shoot(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy, s2:
     switched off and the plain iteration is damped. Only the *targets* ``y``
     are extrapolated: every iterate's strategies are exact bang-bang extremals.
 
-    Returns the last iterate (bang-bang strategies with exact switching
-    times) and whether the residual fell below ``atol``.
+    Returns
+    -------
+    Candidate
+        The last iterate (bang-bang strategies with exact switching times);
+        ``status`` CONVERGED iff the residual fell below ``atol``, else NOT_CONVERGED.
     """
     y1, y2 = s1.final.copy(), s2.final.copy()
     M = y1.size
@@ -127,8 +119,9 @@ def shoot(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy, s2:
         res = float(max(np.max(np.abs(n1.final - y1)), np.max(np.abs(n2.final - y2))))
         s1, s2 = n1, n2
         if res <= atol:
-            return ShootingOutcome(True, s1, s2, it, res,
-                                   f"PMP residual {res:.1e} after {it} iteration(s)")
+            return Candidate(s1=s1, s2=s2, converged=True, iterations=it, residual=res,
+                             status=CandidateStatus.CONVERGED, method="shooting",
+                             message=f"PMP residual {res:.1e} after {it} iteration(s)")
         if res < 0.5 * best:
             best, stall = res, 0
         else:
@@ -154,5 +147,6 @@ def shoot(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy, s2:
         else:
             y1, y2 = y1_new, y2 + beta * (n2.final - y2)
     # the last LMO pair is admissible; its residual is the distance to its own targets
-    return ShootingOutcome(False, s1, s2, max_iter, res,
-                           f"PMP residual {res:.1e} after {max_iter} iterations")
+    return Candidate(s1=s1, s2=s2, converged=False, iterations=max_iter, residual=res,
+                     status=CandidateStatus.NOT_CONVERGED, method="shooting",
+                     message=f"PMP residual {res:.1e} after {max_iter} iterations")

@@ -2,17 +2,17 @@
 
 Pipeline (docs/ground_truth.md):
 
-1. **Candidates.** For each initial guess (:data:`swarmocp.shooting.GUESSES`),
+1. **Candidates.** For each initial guess (:data:`~swarmocp.groundtruth._shooting.GUESSES`),
    a PMP point: method ``"shooting"`` (default) shoots on the terminal states
-   with the exact hard bang-bang law (:mod:`swarmocp.shooting`); method
+   with the exact hard bang-bang law (:mod:`~swarmocp.groundtruth._shooting`); method
    ``"casadi"`` solves the smoothed BVP by indirect multiple shooting with a
-   CasADi rootfinder and sharpness continuation (:mod:`swarmocp.multishoot`),
+   CasADi rootfinder and sharpness continuation (:mod:`~swarmocp.groundtruth._multishoot`),
    then shoots the exact hard-law PMP point from its result; method
    ``"solve_bvp"`` is the paper's approach, scipy's collocation on the
-   smoothed BVP with sharpness continuation (:mod:`swarmocp.bvp`), its result
+   smoothed BVP with sharpness continuation (:mod:`~swarmocp.groundtruth._collocation`), its result
    made exact by the hard-law sweep of its terminal costates.
 2. **Certification.** Best-response iteration from every distinct candidate
-   (:func:`swarmocp.equilibrium.iterate_best_responses`) until neither player
+   (:func:`~swarmocp.groundtruth._iteration.iterate_best_responses`) until neither player
    gains more than ``tol``. If no candidate gives a pure equilibrium (cycles
    or the round limit): seeded random restarts (``restarts``, 40 by default;
    each a PMP point from a random bang-bang guess, kept only if it nearly is an
@@ -27,101 +27,49 @@ Pipeline (docs/ground_truth.md):
    a difference above 1e-8 from the solver's own value is a failure.
 
 The function is deterministic, picklable-friendly (a plain function of
-``(game, x1_0, x2_0, options)``) and never raises on solver failure: the
-status and message say what happened.
+``(game, x1_0, x2_0, options)``) and never raises on numerical failure: the
+status and message say what happened. Malformed input raises ``ValueError`` or
+``TypeError``, and so does a bug in the package (only the numerical errors of
+:data:`NUMERICAL_ERRORS` become a ``NUMERICAL_ERROR`` result).
 """
+
 
 from __future__ import annotations
 
-import math
+import dataclasses
 import time
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from .._pwc import merge_times, resample, switching_times
+from .._pwc import merge_times, pair_schedule, resample, switching_times
 from ..game import SwarmGame
 from ..policy import OpenLoopSchedule
 from ..simulate import costates, simulate
-from ._bestresponse import nash_gap
-from ._equilibrium import double_oracle, iterate_best_responses
+from ._bestresponse import BestResponseOptions, nash_gap
+from ._candidate import CandidateRecord
+from ._iteration import IterationStatus, iterate_best_responses
+from ._options import DEFAULT_RESTARTS, SolveOptions
+from ._oracle import double_oracle
 from ._result import STATUS_MESSAGES, OpenLoopResult, Status
-from ._shooting import GUESSES, initial_guess, shoot
+from ._shooting import initial_guess, shoot
 from ._strategy import Strategy
 
-__all__ = ["METHODS", "restart_guesses", "solve_open_loop"]
+__all__ = ["DEFAULT_RESTARTS", "METHODS", "NUMERICAL_ERRORS", "restart_guesses",
+           "solve_open_loop"]
 
 METHODS = ("shooting", "casadi", "solve_bvp")
 
+#: The exceptions a solve turns into a ``NUMERICAL_ERROR`` result: numpy's linear algebra
+#: failures (e.g. an SVD that does not converge on non-finite data in the shooting's
+#: Anderson step) and floating-point errors. The candidate methods catch their solvers'
+#: own failures (solve_bvp's ValueError/LinAlgError, CasADi's RuntimeError) and report
+#: them as a candidate status; anything else is a bug and raises.
+NUMERICAL_ERRORS: tuple[type[Exception], ...] = (np.linalg.LinAlgError, ArithmeticError)
+
 #: Re-simulation must reproduce the solver's payoffs to this (absolute).
 RESIMULATION_ATOL = 1e-8
-
-_DEFAULTS: dict[str, Any] = {
-    "tol": 1e-5,
-    "guesses": ("gradient", "reverse"),
-    "certify": True,
-    "max_rounds": 30,
-    "restarts": None,  # 40 for method "shooting", 0 for "casadi" and "solve_bvp"
-    "seed": 0,
-    "double_oracle": True,
-    "max_oracle": 25,
-    "pmp_max_iter": 40,
-    "output_points": 101,
-    "br_options": None,
-    "bvp_options": None,
-    "casadi_options": None,
-}
-
-
-def _check_options(game: SwarmGame, method: str, options: dict[str, Any]) -> dict[str, Any]:
-    if method not in METHODS:
-        raise ValueError(f"`method` must be one of {METHODS}; got {method!r}")
-    unknown = set(options) - set(_DEFAULTS)
-    if unknown:
-        raise ValueError(f"unknown option(s) {sorted(unknown)}; expected some of "
-                         f"{sorted(_DEFAULTS)}")
-    opts = {**_DEFAULTS, **options}
-    tol = opts["tol"]
-    if isinstance(tol, bool) or not isinstance(tol, int | float) or not (
-            math.isfinite(tol) and tol > 0):
-        raise ValueError(f"`tol` must be a positive number; got {tol!r}")
-    guesses = opts["guesses"]
-    if isinstance(guesses, str):
-        guesses = (guesses,)
-    guesses = tuple(guesses)
-    if not guesses or any(not isinstance(g, OpenLoopSchedule) and g not in GUESSES
-                          for g in guesses):
-        raise ValueError(f"`guesses` must be a non-empty sequence of {GUESSES} or "
-                         f"OpenLoopSchedule objects; got {opts['guesses']!r}")
-    for g in guesses:
-        if isinstance(g, OpenLoopSchedule):
-            T = game.horizon
-            if g.u1.shape[1] != game.n_edges:
-                raise ValueError(f"a guess schedule must have {game.n_edges} controls per "
-                                 f"interval (one per edge); got {g.u1.shape[1]}")
-            if abs(g.times[0]) > 1e-9 or abs(g.times[-1] - T) > 1e-9 * max(1.0, T):
-                raise ValueError(f"a guess schedule must span [0, T] = [0, {T}]; got "
-                                 f"[{g.times[0]}, {g.times[-1]}]")
-    opts["guesses"] = guesses
-    if opts["restarts"] is None:
-        opts["restarts"] = DEFAULT_RESTARTS if method == "shooting" else 0
-    for key, low in (("max_rounds", 1), ("max_oracle", 1), ("pmp_max_iter", 0),
-                     ("output_points", 2), ("restarts", 0), ("seed", 0)):
-        v = opts[key]
-        if isinstance(v, bool) or not isinstance(v, int) or v < low:
-            raise ValueError(f"`{key}` must be an integer >= {low}; got {v!r}")
-    for key in ("br_options", "bvp_options", "casadi_options"):
-        if opts[key] is not None and not isinstance(opts[key], dict):
-            raise ValueError(f"`{key}` must be a dict or None; got {opts[key]!r}")
-    if method == "casadi" and opts["casadi_options"]:
-        from ._multishoot import check_options
-        check_options(opts["casadi_options"])
-    return opts
-
-
-#: Default ``restarts`` of method ``"shooting"`` (``"casadi"``, ``"solve_bvp"``: 0, each
-#: restart would be a continuation of smoothed solves).
-DEFAULT_RESTARTS = 40
 
 #: Best-response rounds from a restart's PMP point (one that needs more is dropped).
 RESTART_ROUNDS = 3
@@ -133,16 +81,131 @@ RESTART_PMP_ITER = 15
 #: Equilibria whose final states differ by less than this (max norm) count as one.
 SAME_EQUILIBRIUM_ATOL = 5e-3
 
+SELECTION_RULE = "pure before mixed, then largest J1 + J2, ties to the earliest guess"
 
+
+def _check_options(game: SwarmGame, method: str, options: dict[str, Any]) -> SolveOptions:
+    """The options of ``solve_open_loop(game, ..., method=method, **options)``, validated."""
+    if method not in METHODS:
+        raise ValueError(f"`method` must be one of {METHODS}; got {method!r}")
+    opts = SolveOptions.coerce(None, **options)
+    opts.check_guesses(game)
+    return opts
+
+
+# --------------------------------------------------------------------------- records
+@dataclass(frozen=True, kw_only=True)
+class IterationRecord:
+    """One best-response iteration, as ``diagnostics["best_response_iteration"]`` lists it."""
+
+    guess: str
+    status: IterationStatus
+    rounds: int
+    gains: tuple[float, ...]
+    message: str
+    best_responses: int
+    double_oracle: dict[str, Any] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"guess": self.guess, "status": self.status.value,
+                               "rounds": self.rounds, "gains": list(self.gains),
+                               "message": self.message, "best_responses": self.best_responses}
+        if self.double_oracle is not None:
+            out["double_oracle"] = dict(self.double_oracle)
+        return out
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class _Point:
+    """A candidate strategy pair and its diagnostics record."""
+
+    s1: Strategy
+    s2: Strategy
+    record: CandidateRecord
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class _Equilibrium:
+    """A certified equilibrium (pure: ``s1``, ``s2``; mixed: ``p``, ``q`` over the pools)."""
+
+    kind: str
+    gains: np.ndarray
+    guess: str
+    detail: str
+    s1: Strategy | None = None
+    s2: Strategy | None = None
+    p: np.ndarray | None = None
+    q: np.ndarray | None = None
+    pool1: list[Strategy] = field(default_factory=list)
+    pool2: list[Strategy] = field(default_factory=list)
+    values: np.ndarray | None = None
+
+    def payoffs(self, game: SwarmGame) -> np.ndarray:
+        if self.kind == "pure":
+            assert self.s1 is not None and self.s2 is not None
+            return np.asarray(game.payoffs(self.s1.final, self.s2.final), float)
+        return np.asarray(self.values, float)
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class _Failure:
+    """A best-response iteration from a guess that certified nothing."""
+
+    status: IterationStatus
+    message: str
+    s1: Strategy
+    s2: Strategy
+    gains: np.ndarray
+    guess: str
+    pool1: list[Strategy]
+    pool2: list[Strategy]
+    round_index: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class SolveDiagnostics:
+    """What a solve records (``OpenLoopResult.diagnostics`` is its :meth:`to_dict`).
+
+    Fields left None did not happen on the solve's path and are left out of the dict.
+    """
+
+    method: str
+    tol: float
+    selection_rule: str = SELECTION_RULE
+    candidates: tuple[CandidateRecord, ...] | None = None
+    pmp_converged: bool | None = None
+    time_candidates_s: float | None = None
+    restarts_used: int | None = None
+    best_response_iteration: tuple[IterationRecord, ...] | None = None
+    time_total_s: float | None = None
+    n_equilibria: int | None = None
+    equilibria_payoffs: list[list[float]] | None = None
+    selected: str | None = None
+    resimulation_error: float | None = None
+
+    def replace(self, **changes: Any) -> SolveDiagnostics:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if v is None:
+                continue
+            if f.name in ("candidates", "best_response_iteration"):
+                v = [r.to_dict() for r in v]
+            out[f.name] = v
+        return out
+
+
+# --------------------------------------------------------------------------- helpers
 def _same(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray],
           atol: float = SAME_EQUILIBRIUM_ATOL) -> bool:
     return bool(np.max(np.abs(a[0] - b[0])) <= atol and np.max(np.abs(a[1] - b[1])) <= atol)
 
 
-def _pair_schedule(s1: Strategy, s2: Strategy) -> OpenLoopSchedule:
-    grid = merge_times(s1.times, s2.times)
-    return OpenLoopSchedule(times=grid, u1=resample(s1.times, s1.u, grid),
-                            u2=resample(s2.times, s2.u, grid))
+def _pair(s1: Strategy, s2: Strategy) -> OpenLoopSchedule:
+    return pair_schedule(s1.times, s1.u, s2.times, s2.u)
 
 
 def _trajectory_fields(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
@@ -156,132 +219,126 @@ def _trajectory_fields(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
             "u1": traj.u1, "u2": traj.u2}
 
 
-def _failure(status: Status, detail: str, t0: float, diagnostics: dict[str, Any],
+def _failure(status: Status, detail: str, t0: float, diagnostics: SolveDiagnostics,
              **fields: Any) -> OpenLoopResult:
     msg = STATUS_MESSAGES[status] + (f": {detail}" if detail else "")
-    return OpenLoopResult(success=False, status=status, message=msg, diagnostics=diagnostics,
+    return OpenLoopResult(success=False, status=status, message=msg,
+                          diagnostics=diagnostics.to_dict(),
                           wall_time=time.perf_counter() - t0, **fields)
 
 
-def _pure_result(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, eq: dict[str, Any],
-                 opts: dict[str, Any], t0: float, diagnostics: dict[str, Any],
-                 status: Status) -> OpenLoopResult:
-    sched = _pair_schedule(eq["s1"], eq["s2"])
+def _pure_result(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy,
+                 s2: Strategy, gains: np.ndarray, detail: str, opts: SolveOptions, t0: float,
+                 diagnostics: SolveDiagnostics, status: Status,
+                 alternatives: list[OpenLoopResult] | None = None) -> OpenLoopResult:
+    sched = _pair(s1, s2)
     traj = simulate(game, sched, x1_0, x2_0)
     J = np.asarray(traj.payoffs, dtype=float)
-    J_solver = np.asarray(game.payoffs(eq["s1"].final, eq["s2"].final), dtype=float)
+    J_solver = np.asarray(game.payoffs(s1.final, s2.final), dtype=float)
     diff = float(np.max(np.abs(J - J_solver)))
-    diagnostics = {**diagnostics, "resimulation_error": diff}
-    fields = _trajectory_fields(game, x1_0, x2_0, sched, opts["output_points"])
+    diagnostics = diagnostics.replace(resimulation_error=diff)
+    fields = _trajectory_fields(game, x1_0, x2_0, sched, opts.output_points)
     sw = [switching_times(sched.times, sched.u1), switching_times(sched.times, sched.u2)]
-    gap = float(np.max(eq["gains"]))
+    gap = float(np.max(gains))
     common = dict(equilibrium="pure" if status == Status.CERTIFIED_PURE else "none", payoffs=J,
-                  nash_gap=gap, schedule=sched, switching_times=sw, **fields)
+                  nash_gap=gap, schedule=sched, switching_times=sw,
+                  alternatives=list(alternatives or []), **fields)
     if status != Status.CERTIFIED_PURE:
-        return _failure(status, eq.get("detail", ""), t0, diagnostics, **common)
+        return _failure(status, detail, t0, diagnostics, **common)
     if not (diff <= RESIMULATION_ATOL and np.all(np.isfinite(J))):
         return _failure(Status.NUMERICAL_ERROR, f"re-simulation differs by {diff:.2e}", t0,
                         diagnostics, **common)
-    msg = f"{STATUS_MESSAGES[status]}: {eq.get('detail', '')}"
-    return OpenLoopResult(success=True, status=status, message=msg, diagnostics=diagnostics,
+    return OpenLoopResult(success=True, status=status, message=f"{STATUS_MESSAGES[status]}: "
+                          f"{detail}", certificate="searched",
+                          diagnostics=diagnostics.to_dict(),
                           wall_time=time.perf_counter() - t0, **common)
 
 
-def _mixed_result(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, eq: dict[str, Any],
-                  opts: dict[str, Any], t0: float, diagnostics: dict[str, Any]
-                  ) -> OpenLoopResult:
-    sup1 = [k for k in range(len(eq["p"])) if eq["p"][k] > 1e-12]
-    sup2 = [k for k in range(len(eq["q"])) if eq["q"][k] > 1e-12]
-    S1 = [eq["pool1"][k] for k in sup1]
-    S2 = [eq["pool2"][k] for k in sup2]
-    p = np.asarray(eq["p"])[sup1] / np.sum(np.asarray(eq["p"])[sup1])
-    q = np.asarray(eq["q"])[sup2] / np.sum(np.asarray(eq["q"])[sup2])
+def _mixed_result(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, eq: _Equilibrium,
+                  opts: SolveOptions, t0: float, diagnostics: SolveDiagnostics,
+                  alternatives: list[OpenLoopResult] | None = None) -> OpenLoopResult:
+    assert eq.p is not None and eq.q is not None and eq.values is not None
+    sup1 = [k for k in range(len(eq.p)) if eq.p[k] > 1e-12]
+    sup2 = [k for k in range(len(eq.q)) if eq.q[k] > 1e-12]
+    S1 = [eq.pool1[k] for k in sup1]
+    S2 = [eq.pool2[k] for k in sup2]
+    p = np.asarray(eq.p)[sup1] / np.sum(np.asarray(eq.p)[sup1])
+    q = np.asarray(eq.q)[sup2] / np.sum(np.asarray(eq.q)[sup2])
     grid = merge_times(*[s.times for s in S1 + S2])
     U1 = [resample(s.times, s.u, grid) for s in S1]
     U2 = [resample(s.times, s.u, grid) for s in S2]
     # exact expected payoffs of the mixture, by re-simulating every support pair
     E = np.zeros(2)
-    worst = 0.0
     for a, pa in zip(U1, p, strict=True):
-        for b, qb, s2 in zip(U2, q, S2, strict=True):
+        for b, qb in zip(U2, q, strict=True):
             traj = simulate(game, OpenLoopSchedule(times=grid, u1=a, u2=b), x1_0, x2_0)
             E += pa * qb * np.asarray(traj.payoffs)
-            worst = max(worst, float(np.max(np.abs(traj.x2[-1] - s2.final))))
-    diff = float(np.max(np.abs(E - eq["values"])))
-    diagnostics = {**diagnostics, "resimulation_error": diff}
+    diff = float(np.max(np.abs(E - eq.values)))
+    diagnostics = diagnostics.replace(resimulation_error=diff)
     i1, i2 = int(np.argmax(p)), int(np.argmax(q))
     sched = OpenLoopSchedule(times=grid, u1=U1[i1], u2=U2[i2])
-    fields = _trajectory_fields(game, x1_0, x2_0, sched, opts["output_points"])
+    fields = _trajectory_fields(game, x1_0, x2_0, sched, opts.output_points)
     sw = [switching_times(grid, U1[i1]), switching_times(grid, U2[i2])]
-    common = dict(equilibrium="mixed", payoffs=E, nash_gap=float(np.max(eq["gains"])),
-                  schedule=sched, switching_times=sw, strategies1=U1, strategies2=U2,
-                  probabilities1=p, probabilities2=q, **fields)
+    common = dict(payoffs=E, nash_gap=float(np.max(eq.gains)), schedule=sched,
+                  switching_times=sw, strategies1=U1, strategies2=U2, probabilities1=p,
+                  probabilities2=q, alternatives=list(alternatives or []), **fields)
     if not diff <= RESIMULATION_ATOL:
         return _failure(Status.NUMERICAL_ERROR, f"re-simulation differs by {diff:.2e}", t0,
-                        diagnostics, **{**common, "equilibrium": "none"})
-    msg = f"{STATUS_MESSAGES[Status.CERTIFIED_MIXED]}: {eq['detail']}"
+                        diagnostics, equilibrium="none", **common)
+    msg = f"{STATUS_MESSAGES[Status.CERTIFIED_MIXED]}: {eq.detail}"
     return OpenLoopResult(success=True, status=Status.CERTIFIED_MIXED, message=msg,
-                          diagnostics=diagnostics, wall_time=time.perf_counter() - t0, **common)
+                          equilibrium="mixed", certificate="searched",
+                          diagnostics=diagnostics.to_dict(),
+                          wall_time=time.perf_counter() - t0, **common)
 
 
+# --------------------------------------------------------------------------- candidates
 def _candidate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
-               spec: str | OpenLoopSchedule, guess: str, method: str, opts: dict[str, Any]
-               ) -> dict[str, Any]:
+               spec: str | OpenLoopSchedule, guess: str, method: str, opts: SolveOptions
+               ) -> _Point:
     """One PMP candidate from one initial guess, with its diagnostics record."""
     s1, s2 = initial_guess(game, x1_0, x2_0, spec)
+    smoothed = None
     if method == "shooting":
-        if opts["pmp_max_iter"] > 0:
-            sh = shoot(game, x1_0, x2_0, s1, s2, max_iter=opts["pmp_max_iter"])
-            s1, s2 = sh.s1, sh.s2
-            rec = {"guess": guess, "pmp_converged": sh.converged,
-                   "pmp_iterations": sh.iterations, "pmp_residual": sh.residual}
-        else:
-            rec = {"guess": guess, "pmp_converged": False, "pmp_iterations": 0,
-                   "pmp_residual": float("nan")}
+        converged, iterations, residual = False, 0, float("nan")
     elif method == "casadi":
         from ._multishoot import multiple_shooting_candidate
-        ms = multiple_shooting_candidate(game, x1_0, x2_0, s1, s2,
-                                         **(opts["casadi_options"] or {}))
-        rec = {"guess": guess, "casadi_converged": ms.converged,
-               "casadi_iterations": ms.iterations, "casadi_residual": ms.residual,
-               "casadi_status": ms.status, "casadi_message": ms.message}
-        s1, s2 = ms.s1, ms.s2
-        rec.update(pmp_converged=False, pmp_iterations=0, pmp_residual=ms.residual)
-        if opts["pmp_max_iter"] > 0:
-            # the smoothed solution made an exact PMP point of the hard law
-            sh = shoot(game, x1_0, x2_0, s1, s2, max_iter=opts["pmp_max_iter"])
-            s1, s2 = sh.s1, sh.s2
-            rec.update(pmp_converged=sh.converged, pmp_iterations=sh.iterations,
-                       pmp_residual=sh.residual)
+        smoothed = multiple_shooting_candidate(game, x1_0, x2_0, s1, s2, options=opts.casadi)
+        s1, s2 = smoothed.s1, smoothed.s2
+        converged, iterations, residual = False, 0, smoothed.residual
     else:
         from ._collocation import bvp_candidate
-        bv = bvp_candidate(game, x1_0, x2_0, s1, s2, **(opts["bvp_options"] or {}))
-        s1, s2 = bv.s1, bv.s2
-        rec = {"guess": guess, "pmp_converged": bv.converged,
-               "pmp_iterations": bv.iterations, "pmp_residual": bv.residual,
-               "bvp_status": bv.status, "bvp_message": bv.message}
-    rec["pmp_payoffs"] = np.asarray(game.payoffs(s1.final, s2.final), float).tolist()
-    return {"s1": s1, "s2": s2, **rec}
+        smoothed = bvp_candidate(game, x1_0, x2_0, s1, s2, options=opts.collocation)
+        s1, s2 = smoothed.s1, smoothed.s2
+        converged, iterations, residual = (smoothed.converged, smoothed.iterations,
+                                           smoothed.residual)
+    if method != "solve_bvp" and opts.pmp_max_iter > 0:
+        # the exact PMP point of the hard law (for "casadi": from the smoothed solution)
+        sh = shoot(game, x1_0, x2_0, s1, s2, max_iter=opts.pmp_max_iter)
+        s1, s2 = sh.s1, sh.s2
+        converged, iterations, residual = sh.converged, sh.iterations, sh.residual
+    record = CandidateRecord(
+        guess=guess, method=method, pmp_converged=converged, pmp_iterations=iterations,
+        pmp_residual=residual, smoothed=smoothed,
+        pmp_payoffs=tuple(np.asarray(game.payoffs(s1.final, s2.final), float).tolist()))
+    return _Point(s1=s1, s2=s2, record=record)
 
 
 def _candidates(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, method: str,
-                opts: dict[str, Any], diagnostics: dict[str, Any]) -> list[dict[str, Any]]:
-    out: list[dict[str, Any]] = []
-    records = []
-    for k, spec in enumerate(opts["guesses"]):
+                opts: SolveOptions) -> tuple[list[_Point], list[CandidateRecord]]:
+    """The distinct candidates of the guesses, and every guess's record."""
+    out: list[_Point] = []
+    records: list[CandidateRecord] = []
+    for k, spec in enumerate(opts.guesses):
         # a schedule guess is e.g. a PINN's closed-loop controls
         guess = spec if isinstance(spec, str) else f"schedule {k}"
         cand = _candidate(game, x1_0, x2_0, spec, guess, method, opts)
-        rec = {k: v for k, v in cand.items() if k not in ("s1", "s2")}
-        records.append(rec)
-        if any(_same((c["s1"].final, c["s2"].final), (cand["s1"].final, cand["s2"].final))
-               for c in out):
-            rec["duplicate"] = True
+        if any(_same((c.s1.final, c.s2.final), (cand.s1.final, cand.s2.final)) for c in out):
+            records.append(cand.record.replace(duplicate=True))
             continue
+        records.append(cand.record)
         out.append(cand)
-    diagnostics["candidates"] = records
-    diagnostics["pmp_converged"] = any(r["pmp_converged"] for r in records)
-    return out
+    return out, records
 
 
 def restart_guesses(game: SwarmGame, n: int, seed: int = 0) -> list[OpenLoopSchedule]:
@@ -303,7 +360,8 @@ def restart_guesses(game: SwarmGame, n: int, seed: int = 0) -> list[OpenLoopSche
 
 
 def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
-                    method: str = "shooting", **options: Any) -> OpenLoopResult:
+                    method: str = "shooting", options: SolveOptions | None = None,
+                    **fields: Any) -> OpenLoopResult:
     """A certified open-loop Nash equilibrium from ``(x1_0, x2_0)`` (see module docstring).
 
     Parameters
@@ -316,6 +374,12 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
         shooting on the terminal states (default, the fastest); CasADi
         multiple shooting of the smoothed BVP, then exact shooting from it; or
         scipy's ``solve_bvp`` (the paper's method, a cross-check).
+    options : SolveOptions, optional
+        All settings as one record (the defaults when omitted); ``**fields`` below
+        are applied on top of it.
+    **fields
+        Individual settings, the fields of :class:`SolveOptions` under these names:
+
     tol : float, default 1e-5
         Nash-gap tolerance of the certificate.
     guesses : sequence of {"gradient", "hold", "reverse"} or OpenLoopSchedule
@@ -355,19 +419,26 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
         from the raw guess).
     output_points : int, default 101
         Uniform points merged into the returned trajectory's grid.
-    br_options : dict, optional
-        Passed to :func:`swarmocp.best_response`.
-    bvp_options : dict, optional
-        Passed to :func:`swarmocp.bvp.bvp_candidate` (method ``"solve_bvp"``).
-    casadi_options : dict, optional
-        Passed to :func:`swarmocp.multishoot.multiple_shooting_candidate`
-        (method ``"casadi"``: ``n_intervals``, ``substeps``, ``solver``, ``sharpness``, ...).
+    br_options : BestResponseOptions or dict, optional
+        Best-response settings (:func:`swarmocp.best_response`; field ``best_response``).
+    bvp_options : CollocationOptions or dict, optional
+        Method ``"solve_bvp"`` settings (field ``collocation``).
+    casadi_options : CasadiOptions or dict, optional
+        Method ``"casadi"`` settings: ``n_intervals``, ``substeps``, ``solver``,
+        ``sharpness``, ... (field ``casadi``).
 
     Returns
     -------
     OpenLoopResult
         ``success`` iff certified; the diagnostics hold the candidates (PMP
         convergence, residuals), best-response rounds, the selection and timings.
+
+    Raises
+    ------
+    ValueError
+        An unknown method or option, a bad option value, a malformed state or guess.
+    TypeError
+        ``game`` is not a SwarmGame.
     """
     t0 = time.perf_counter()
     if not isinstance(game, SwarmGame):
@@ -377,150 +448,154 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
     if x1.ndim != 1 or x2.ndim != 1:
         raise ValueError(f"`x1_0` and `x2_0` must be single densities of shape "
                          f"({game.n_vertices},); got {x1.shape} and {x2.shape}")
-    opts = _check_options(game, method, options)
-    tol = float(opts["tol"])
-    br_opts = dict(opts["br_options"] or {})
-    diagnostics: dict[str, Any] = {"method": method, "tol": tol,
-                                   "selection_rule": "pure before mixed, then largest J1 + J2, "
-                                   "ties to the earliest guess"}
+    if method not in METHODS:
+        raise ValueError(f"`method` must be one of {METHODS}; got {method!r}")
+    opts = SolveOptions.coerce(options, **fields)
+    opts.check_guesses(game)
+    diagnostics = SolveDiagnostics(method=method, tol=float(opts.tol))
     try:
-        cands = _candidates(game, x1, x2, method, opts, diagnostics)
-        diagnostics["time_candidates_s"] = time.perf_counter() - t0
-        if not opts["certify"]:
-            return _uncertified(game, x1, x2, cands[0], opts, t0, diagnostics, br_opts)
-        return _certify(game, x1, x2, cands, opts, t0, diagnostics, br_opts, method)
-    except Exception as exc:  # solver failure is data, never an exception
+        cands, records = _candidates(game, x1, x2, method, opts)
+        diagnostics = diagnostics.replace(
+            candidates=tuple(records), pmp_converged=any(r.pmp_converged for r in records),
+            time_candidates_s=time.perf_counter() - t0)
+        if not opts.certify:
+            return _uncertified(game, x1, x2, cands[0], opts, t0, diagnostics)
+        return _certify(game, x1, x2, cands, records, opts, t0, diagnostics, method)
+    except NUMERICAL_ERRORS as exc:  # numerical failure is data, never an exception
         return _failure(Status.NUMERICAL_ERROR, f"{type(exc).__name__}: {exc}", t0, diagnostics)
 
 
-def _uncertified(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cand: dict[str, Any],
-                 opts: dict[str, Any], t0: float, diagnostics: dict[str, Any],
-                 br_opts: dict[str, Any]) -> OpenLoopResult:
-    sched = _pair_schedule(cand["s1"], cand["s2"])
-    ng = nash_gap(game, x1, x2, sched, **br_opts)
-    eq = {"s1": cand["s1"], "s2": cand["s2"], "gains": ng.gains,
-          "detail": f"candidate from guess {cand['guess']!r} (no best-response iteration), "
-                    f"Nash gap {ng.gap:.2e}"}
-    diagnostics["selected"] = cand["guess"]
-    status = Status.CERTIFIED_PURE if ng.gap <= opts["tol"] else Status.NOT_CERTIFIED
-    return _pure_result(game, x1, x2, eq, opts, t0, diagnostics, status)
+def _uncertified(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cand: _Point,
+                 opts: SolveOptions, t0: float, diagnostics: SolveDiagnostics
+                 ) -> OpenLoopResult:
+    ng = nash_gap(game, x1, x2, _pair(cand.s1, cand.s2), options=opts.best_response)
+    guess = cand.record.guess
+    detail = (f"candidate from guess {guess!r} (no best-response iteration), "
+              f"Nash gap {ng.gap:.2e}")
+    status = Status.CERTIFIED_PURE if ng.gap <= opts.tol else Status.NOT_CERTIFIED
+    return _pure_result(game, x1, x2, cand.s1, cand.s2, ng.gains, detail, opts, t0,
+                        diagnostics.replace(selected=guess), status)
 
 
-def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[dict[str, Any]],
-             opts: dict[str, Any], t0: float, diagnostics: dict[str, Any],
-             br_opts: dict[str, Any], method: str = "shooting") -> OpenLoopResult:
-    tol = float(opts["tol"])
-    found: list[dict[str, Any]] = []
-    failures: list[dict[str, Any]] = []
-    rounds: list[dict[str, Any]] = []
+def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[_Point],
+             records: list[CandidateRecord], opts: SolveOptions, t0: float,
+             diagnostics: SolveDiagnostics, method: str = "shooting") -> OpenLoopResult:
+    tol = float(opts.tol)
+    br_opts: BestResponseOptions = opts.best_response
+    found: list[_Equilibrium] = []
+    failures: list[_Failure] = []
+    rounds: list[IterationRecord] = []
+    records = list(records)
 
     def pure_found() -> bool:
-        return any(e["kind"] == "pure" for e in found)
+        return any(e.kind == "pure" for e in found)
 
-    def iterate(cand: dict[str, Any], restart: bool = False) -> None:
-        known = [(e["s1"].final, e["s2"].final) for e in found if e["kind"] == "pure"]
-        if any(_same(k, (cand["s1"].final, cand["s2"].final)) for k in known):
-            return
-        rounds_limit = opts["max_rounds"]
+    def known_pure() -> list[tuple[np.ndarray, np.ndarray]]:
+        return [(e.s1.final, e.s2.final) for e in found
+                if e.kind == "pure" and e.s1 is not None and e.s2 is not None]
+
+    def iterate(cand: _Point, restart: bool = False) -> CandidateRecord:
+        """Iterate best responses from ``cand``; returns its record (with the screen)."""
+        record = cand.record
+        known = known_pure()
+        if any(_same(k, (cand.s1.final, cand.s2.final)) for k in known):
+            return record
+        rounds_limit = opts.max_rounds
         if restart:
             # a restart is tried only if its PMP point survives the cheap best responses
             # (a lower bound of the gap) and is iterated only briefly
-            screen = nash_gap(game, x1, x2, _pair_schedule(cand["s1"], cand["s2"]),
-                              **{**br_opts, "max_iter": 0, "n_polished": 0})
-            cand["screen_gap"] = screen.gap
+            screen = nash_gap(game, x1, x2, _pair(cand.s1, cand.s2),
+                              options=br_opts.replace(max_iter=0, n_polished=0))
+            record = record.replace(screen_gap=screen.gap)
             if not screen.gap <= tol:
-                return
+                return record
             rounds_limit = min(rounds_limit, RESTART_ROUNDS)
-        it = iterate_best_responses(game, x1, x2, cand["s1"], cand["s2"], tol=tol,
+        guess = record.guess
+        it = iterate_best_responses(game, x1, x2, cand.s1, cand.s2, tol=tol,
                                     max_rounds=rounds_limit, br_options=br_opts,
                                     known=known, known_atol=SAME_EQUILIBRIUM_ATOL)
-        rounds.append({"guess": cand["guess"], "status": it.status, "rounds": it.rounds,
-                       "gains": it.gains.tolist(), "message": it.message,
-                       "best_responses": it.n_best_responses})
-        if it.status == "certified":
+        rounds.append(IterationRecord(guess=guess, status=it.status, rounds=it.rounds,
+                                      gains=tuple(it.gains.tolist()), message=it.message,
+                                      best_responses=it.n_best_responses))
+        if it.status == IterationStatus.CERTIFIED:
             if not any(_same(k, (it.s1.final, it.s2.final)) for k in known):
-                found.append({"kind": "pure", "s1": it.s1, "s2": it.s2, "gains": it.gains,
-                              "guess": cand["guess"],
-                              "detail": f"{it.message}, from guess {cand['guess']!r}"})
-        elif it.status != "known" and not restart:  # restarts: diagnostics only
-            failures.append({"status": it.status, "message": it.message, "s1": it.s1,
-                             "s2": it.s2, "gains": it.gains, "guess": cand["guess"],
-                             "pool1": it.pool1, "pool2": it.pool2, "rounds": rounds[-1]})
+                found.append(_Equilibrium(kind="pure", s1=it.s1, s2=it.s2, gains=it.gains,
+                                          guess=guess,
+                                          detail=f"{it.message}, from guess {guess!r}"))
+        elif it.status != IterationStatus.KNOWN and not restart:  # restarts: diagnostics only
+            failures.append(_Failure(status=it.status, message=it.message, s1=it.s1, s2=it.s2,
+                                     gains=it.gains, guess=guess, pool1=it.pool1,
+                                     pool2=it.pool2, round_index=len(rounds) - 1))
+        return record
 
     for cand in cands:
         iterate(cand)
     # no pure equilibrium from the guesses: seeded random restarts, first pure one wins
     n_restarts = 0
-    if not pure_found() and opts["restarts"] > 0:
-        restart_opts = {**opts, "pmp_max_iter": min(opts["pmp_max_iter"], RESTART_PMP_ITER)}
-        for k, spec in enumerate(restart_guesses(game, opts["restarts"], opts["seed"])):
+    n_allowed = opts.restarts_for(method)
+    if not pure_found() and n_allowed > 0:
+        restart_opts = opts.replace(pmp_max_iter=min(opts.pmp_max_iter, RESTART_PMP_ITER))
+        for k, spec in enumerate(restart_guesses(game, n_allowed, opts.seed)):
             cand = _candidate(game, x1, x2, spec, f"restart {k}", method, restart_opts)
             n_restarts += 1
-            iterate(cand, restart=True)
-            diagnostics["candidates"].append(
-                {key: v for key, v in cand.items() if key not in ("s1", "s2")})
+            records.append(iterate(cand, restart=True))
             if pure_found():
                 break
-    diagnostics["restarts_used"] = n_restarts
     restart_note = (f"; {n_restarts} random restart(s) found no pure equilibrium"
                     if n_restarts and not pure_found() else "")
     # still none: a mixed equilibrium by the double oracle over the first cycle's pools
-    cyc = [f for f in failures if f["status"] in ("cycle", "limit")]
+    cyc = [f for f in failures if f.status in (IterationStatus.CYCLE, IterationStatus.LIMIT)]
     if not pure_found() and cyc:
         f = cyc[0]
-        if opts["double_oracle"]:
-            do = double_oracle(game, x1, x2, f["pool1"], f["pool2"], tol=tol,
-                               max_iter=opts["max_oracle"], br_options=br_opts)
-            f["rounds"]["double_oracle"] = {"certified": do.certified, "message": do.message,
-                                            "iterations": do.iterations}
-            detail = f"{f['message']}{restart_note}; then {do.message}"
+        if opts.double_oracle:
+            do = double_oracle(game, x1, x2, f.pool1, f.pool2, tol=tol,
+                               max_iter=opts.max_oracle, br_options=br_opts)
+            rounds[f.round_index] = dataclasses.replace(
+                rounds[f.round_index], double_oracle={"certified": do.certified,
+                                                      "message": do.message,
+                                                      "iterations": do.iterations})
+            detail = f"{f.message}{restart_note}; then {do.message}"
             if do.certified:
                 pure = int(np.sum(do.p > 1e-12)) == 1 and int(np.sum(do.q > 1e-12)) == 1
                 if pure:
                     i, j = int(np.argmax(do.p)), int(np.argmax(do.q))
-                    found.append({"kind": "pure", "s1": do.pool1[i], "s2": do.pool2[j],
-                                  "gains": do.gains, "guess": f["guess"], "detail": detail})
+                    found.append(_Equilibrium(kind="pure", s1=do.pool1[i], s2=do.pool2[j],
+                                              gains=do.gains, guess=f.guess, detail=detail))
                 else:
-                    found.append({"kind": "mixed", "p": do.p, "q": do.q, "pool1": do.pool1,
-                                  "pool2": do.pool2, "values": do.values, "gains": do.gains,
-                                  "guess": f["guess"], "detail": detail})
+                    found.append(_Equilibrium(kind="mixed", p=do.p, q=do.q, pool1=do.pool1,
+                                              pool2=do.pool2, values=do.values,
+                                              gains=do.gains, guess=f.guess, detail=detail))
             else:
-                f["message"] = f"{f['message']}{restart_note}; {do.message}"
+                f = dataclasses.replace(f, message=f"{f.message}{restart_note}; {do.message}")
         else:
-            f["message"] = f"{f['message']}{restart_note}; double oracle disabled"
-        if f is not failures[0]:
-            failures.remove(f)
-            failures.insert(0, f)
-    diagnostics["best_response_iteration"] = rounds
-    diagnostics["time_total_s"] = time.perf_counter() - t0
+            f = dataclasses.replace(f, message=f"{f.message}{restart_note}; double oracle "
+                                    f"disabled")
+        failures = [f] + [g for g in failures if g is not cyc[0]]
+    diagnostics = diagnostics.replace(
+        candidates=tuple(records), restarts_used=n_restarts,
+        best_response_iteration=tuple(rounds), time_total_s=time.perf_counter() - t0)
     if not found:
         f = failures[0]
-        status = {"cycle": Status.BEST_RESPONSE_CYCLE, "limit": Status.ITERATION_LIMIT
-                  }.get(f["status"], Status.NUMERICAL_ERROR)
-        eq = {"s1": f["s1"], "s2": f["s2"], "gains": f["gains"],
-              "detail": f"{f['message']} (from guess {f['guess']!r})"}
-        return _pure_result(game, x1, x2, eq, opts, t0, diagnostics, status)
+        status = {IterationStatus.CYCLE: Status.BEST_RESPONSE_CYCLE,
+                  IterationStatus.LIMIT: Status.ITERATION_LIMIT}.get(f.status,
+                                                                     Status.NUMERICAL_ERROR)
+        return _pure_result(game, x1, x2, f.s1, f.s2, f.gains,
+                            f"{f.message} (from guess {f.guess!r})", opts, t0, diagnostics,
+                            status)
     order = sorted(range(len(found)), key=lambda k: (
-        found[k]["kind"] != "pure",
-        -round(float(np.sum(_eq_values(game, found[k]))), 10), k))
-    diagnostics["n_equilibria"] = len(found)
-    diagnostics["equilibria_payoffs"] = [list(map(float, _eq_values(game, e))) for e in found]
-    results = []
-    for k in order:
-        e = found[k]
-        diag = {**diagnostics, "selected": e["guess"]}
-        if e["kind"] == "pure":
-            results.append(_pure_result(game, x1, x2, e, opts, t0, diag, Status.CERTIFIED_PURE))
-        else:
-            results.append(_mixed_result(game, x1, x2, e, opts, t0, diag))
-    best, others = results[0], results[1:]
-    object.__setattr__(best, "alternatives", [r for r in others if r.success])
-    object.__setattr__(best, "wall_time", time.perf_counter() - t0)
-    return best
+        found[k].kind != "pure", -round(float(np.sum(found[k].payoffs(game))), 10), k))
+    diagnostics = diagnostics.replace(
+        n_equilibria=len(found),
+        equilibria_payoffs=[list(map(float, e.payoffs(game))) for e in found])
 
+    def result(e: _Equilibrium, alternatives: list[OpenLoopResult] | None = None
+               ) -> OpenLoopResult:
+        diag = diagnostics.replace(selected=e.guess)
+        if e.kind == "pure":
+            assert e.s1 is not None and e.s2 is not None
+            return _pure_result(game, x1, x2, e.s1, e.s2, e.gains, e.detail, opts, t0, diag,
+                                Status.CERTIFIED_PURE, alternatives)
+        return _mixed_result(game, x1, x2, e, opts, t0, diag, alternatives)
 
-def _eq_values(game: SwarmGame, e: dict[str, Any]) -> np.ndarray:
-    if e["kind"] == "pure":
-        return np.asarray(game.payoffs(e["s1"].final, e["s2"].final), float)
-    return np.asarray(e["values"], float)
-
+    others = [result(found[k]) for k in order[1:]]
+    return result(found[order[0]], [r for r in others if r.success])
