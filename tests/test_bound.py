@@ -177,6 +177,19 @@ def test_high_temperature_short_horizon_is_proved_by_the_vertex_range_test():
     assert not r0.convex and not r0.proved and r0.upper == np.inf
 
 
+@pytest.mark.parametrize("u_max", [0.0, [1.0, 0.0, 0.0, 0.0]])
+def test_a_single_reachable_point_is_bounded(u_max):
+    # nothing can move (no mass at the only active edge's source): R = {x0}, a degenerate
+    # polytope that the bound relaxes until Qhull can enumerate it
+    game = so.SwarmGame(graph=so.Graph.ring(4, u_max=u_max), alpha=1.0)
+    x0, y = np.array([0.0, 0.3, 0.3, 0.4]), np.full(4, 0.25)
+    stay = float(game.payoffs(x0, y)[0])
+    r = best_response_bound(game, x0, y)
+    assert r.proved, r.reason
+    assert stay <= r.upper <= stay + 1e-6
+    assert r.lower == pytest.approx(stay, abs=1e-12)
+
+
 def test_bad_input():
     game = so.get_case("four-region", alpha=1.0)
     x = np.full(4, 0.25)

@@ -533,27 +533,35 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
     n_vertices = 0
     convex = alpha <= 1.0
     reason = ""
+    relax = 0.0  # added to every support cut (not the simplex facets): P only grows
     while True:
         A = np.array(A_rows)
         b = np.array(b_rows)
-        if interior is None or np.any(A @ interior - b > -1e-9):
-            interior, radius = _chebyshev(A, b)
-            if interior is None or radius <= 1e-9:
-                # a (nearly) lower-dimensional polytope: relaxing every cut keeps P an
-                # outer polytope, so the bound stays valid
-                b_rows = [bi + 1e-8 for bi in b_rows]
-                b = np.array(b_rows)
+        b[M:] += relax
+        Zv = None
+        failure = ""
+        for _attempt in range(4):
+            if interior is None or np.any(A @ interior - b > -1e-9):
                 interior, radius = _chebyshev(A, b)
-                if interior is None or radius <= 1e-12:
-                    reason = "the outer polytope has no interior point (LP failed)"
-                    break
-        try:
-            Zv = _vertices(A, b, interior)
-        except (QhullError, ValueError) as err:
-            reason = f"vertex enumeration failed ({type(err).__name__}); last bound kept"
-            break
-        if Zv.shape[0] == 0:
-            reason = "vertex enumeration returned no vertices; last bound kept"
+                if interior is None or radius <= 1e-9:
+                    # (nearly) lower-dimensional: relax the cuts, P stays an outer polytope
+                    interior, failure = None, "the outer polytope has no interior point"
+                    relax = max(10.0 * relax, 1e-8)
+                    b = np.array(b_rows)
+                    b[M:] += relax
+                    continue
+            try:
+                Zv = _vertices(A, b, interior)
+                break
+            except (QhullError, ValueError) as err:
+                # a thin or degenerate polytope: relax the cuts and retry
+                interior, failure = None, f"vertex enumeration failed ({type(err).__name__})"
+                relax = max(10.0 * relax, 1e-8)
+                b = np.array(b_rows)
+                b[M:] += relax
+        if Zv is None or Zv.shape[0] == 0:
+            reason = (failure or "vertex enumeration returned no vertices") + \
+                "; last bound kept"
             break
         Xv = 1.0 / M + Zv @ V.T
         viol = float(np.max(Zv @ A.T - b))
@@ -592,12 +600,12 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
         else:
             c = x_star - np.mean(points, axis=0)
         sv = add_cut(c)
-        cut_depth = -math.inf if sv is None else float(A_rows[-1] @ z_star - b_rows[-1])
+        cut_depth = -math.inf if sv is None else float(A_rows[-1] @ z_star - b_rows[-1] - relax)
         if sv is None or cut_depth <= 1e-13:
             if direction == "normal" and sv is not None:
                 sv = add_cut(grad(x_star))  # fall back to the gradient cut
                 cut_depth = -math.inf if sv is None else float(A_rows[-1] @ z_star
-                                                               - b_rows[-1])
+                                                               - b_rows[-1] - relax)
             if sv is None or cut_depth <= 1e-13:
                 reason = "stalled: the cut at the maximizing vertex does not remove it"
                 break
@@ -609,7 +617,7 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
                 break
             if vals[k] - ref <= tol:
                 break
-            if np.any(np.array(A_rows[n_before:]) @ Zv[k] - np.array(b_rows[n_before:]) > 0):
+            if np.any(np.array(A_rows[n_before:]) @ Zv[k] - np.array(b_rows[n_before:]) > relax):
                 continue  # already cut off this round
             add_cut(grad(Xv[k]) if direction == "gradient"
                     else Xv[k] - np.mean(points, axis=0))
