@@ -13,7 +13,7 @@ from swarmocp.groundtruth._bound import (
     convexity_certified,
     verified_support,
 )
-from swarmocp.groundtruth._sweep import extremal_control
+from swarmocp.groundtruth._sweep import extremal_control, final_state
 
 
 def _boltzmann(alpha: float, w: np.ndarray) -> float:
@@ -121,6 +121,13 @@ def test_four_region_bound_converges_on_an_equilibrium():
     assert br.payoff - 1e-12 <= r.upper <= br.payoff + 1e-5
     assert r.gap <= 1e-5
     assert r.lower <= br.payoff + 1e-9  # every cut point is reachable
+    # random admissible controls never beat the bound
+    rng = np.random.default_rng(5)
+    times = np.linspace(0.0, game.horizon, 9)
+    for _ in range(100):
+        u = rng.uniform(size=(8, game.n_edges)) ** rng.choice([0.2, 1.0, 5.0])
+        xT = final_state(game, times, u, x1[0])
+        assert float(game.payoffs(xT, res.x2[-1])[0]) <= r.upper
     # without a reference the bound brackets the best response by itself
     r2 = best_response_bound(game, x1[0], res.x2[-1])
     assert r2.proved and r2.upper - r2.lower <= 1e-5
