@@ -29,6 +29,14 @@ are kept: they are built once per game, as in any long run).
     python benchmarks/bench_ground_truth.py                       # everything
     python benchmarks/bench_ground_truth.py --cases four-region --n 20
     python benchmarks/bench_ground_truth.py --bvp-n 10            # fewer solve_bvp states
+    python benchmarks/bench_ground_truth.py --audit 20            # + independent audit
+
+``--audit N`` re-checks the certified results of the first ``N`` states of each
+(case, alpha) of the ``--audit-variants`` with :func:`swarmocp.audit.audit_equilibrium`
+(IPOPT multiple shooting from many starts, judged by exact re-simulation; no code
+shared with the certificate's best response) and reports per row the audit's
+largest gain beyond the reported Nash gap and how many states it beats by more
+than 1e-5 (``audit`` in the JSON rows, per state in the journal).
 """
 
 from __future__ import annotations
@@ -46,6 +54,7 @@ import numpy as np
 from _meta import run_metadata
 
 from swarmocp import get_case, sample_states, simulate, solve_open_loop
+from swarmocp.audit import AuditOptions, audit_equilibrium
 from swarmocp.groundtruth._bestresponse import clear_memo
 
 VARIANTS = {
@@ -59,8 +68,36 @@ VARIANTS = {
 }
 
 
+#: A state is beaten when the audit's gain exceeds the reported Nash gap by more than this.
+AUDIT_TOL = 1e-5
+
+
+def _audit(game: Any, x1: np.ndarray, x2: np.ndarray, r: Any, options: AuditOptions
+           ) -> dict[str, Any]:
+    t0, c0 = time.perf_counter(), time.process_time()
+    a = audit_equilibrium(game, x1, x2, r, options=options)
+    return {"gains": a.gains.tolist(), "best_deviations": a.best_deviations.tolist(),
+            "payoffs": a.payoffs.tolist(), "max_gain": a.max_gain,
+            "excess": a.max_gain - float(r.nash_gap), "status": a.status.name,
+            "wall_time": time.perf_counter() - t0, "cpu_time": time.process_time() - c0}
+
+
+def _audit_summary(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+    aud = [r["audit"] for r in rows if "audit" in r]
+    if not aud:
+        return None
+    return {"n": len(aud), "max_gain": max(a["max_gain"] for a in aud),
+            "max_excess": max(a["excess"] for a in aud),
+            "n_beaten": sum(a["excess"] > AUDIT_TOL for a in aud),
+            "n_gain_above_tol": sum(a["max_gain"] > AUDIT_TOL for a in aud),
+            "not_converged": sum(a["status"] != "CONVERGED" for a in aud),
+            "median_wall_time": float(np.median([a["wall_time"] for a in aud])),
+            "median_cpu_time": float(np.median([a["cpu_time"] for a in aud]))}
+
+
 def _record(case: str, alpha: float, i: int, variant: str, x1: np.ndarray, x2: np.ndarray,
-            bvp_options: dict[str, Any]) -> dict[str, Any]:
+            bvp_options: dict[str, Any], audit: AuditOptions | None = None
+            ) -> dict[str, Any]:
     game = get_case(case, alpha=alpha)
     kw = dict(VARIANTS[variant])
     if kw["method"] == "solve_bvp":
@@ -72,8 +109,8 @@ def _record(case: str, alpha: float, i: int, variant: str, x1: np.ndarray, x2: n
     resim = float("nan")
     if r.success and r.equilibrium == "pure":
         resim = float(np.max(np.abs(simulate(game, r.schedule, x1, x2).payoffs - r.payoffs)))
-    return {"case": case, "alpha": alpha, "index": i, "variant": variant,
-            "status": r.status.name, "success": bool(r.success), "equilibrium": r.equilibrium,
+    rec = {"case": case, "alpha": alpha, "index": i, "variant": variant,
+           "status": r.status.name, "success": bool(r.success), "equilibrium": r.equilibrium,
             "payoffs": [float(v) for v in r.payoffs], "nash_gap": float(r.nash_gap),
             "wall_time": wall, "cpu_time": cpu,
             "pmp_converged": bool(r.diagnostics.get("pmp_converged", False)),
@@ -82,6 +119,9 @@ def _record(case: str, alpha: float, i: int, variant: str, x1: np.ndarray, x2: n
                                     for c in r.diagnostics.get("candidates", [])),
             "n_equilibria": int(r.diagnostics.get("n_equilibria", int(r.success))),
             "resimulation_error": resim, "message": r.message}
+    if audit is not None and r.success:
+        rec["audit"] = _audit(game, x1, x2, r, audit)
+    return rec
 
 
 def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -122,8 +162,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--bvp-max-nodes", type=int, default=3000)
     p.add_argument("--journal", default="benchmarks/results/ground_truth.jsonl")
     p.add_argument("--out", default="benchmarks/results/ground_truth.json")
+    p.add_argument("--audit", type=int, default=0, metavar="N",
+                   help="audit the certified results of the first N states of each (case, "
+                   "alpha) independently (default 0: off)")
+    p.add_argument("--audit-variants", default="shooting",
+                   help="variants whose results --audit re-checks (default shooting)")
+    p.add_argument("--audit-starts", type=int, default=8, help="random starts of the audit")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    audit_variants = set(args.audit_variants.split(","))
+    audit_opts = AuditOptions(starts=args.audit_starts) if args.audit > 0 else None
+
+    def wants_audit(i: int, v: str) -> bool:
+        return audit_opts is not None and i < args.audit and v in audit_variants
+
     cases = args.cases.split(",")
     alphas = [float(a) for a in args.alphas.split(",")]
     variants = args.variants.split(",")
@@ -152,7 +204,9 @@ def main(argv: list[str] | None = None) -> int:
                     if bvp and args.bvp_n is not None and i >= args.bvp_n:
                         continue
                     jobs.append((case, alpha, i, v, X1[i], X2[i]))
-    todo = [j for j in jobs if j[:4] not in done]
+    # a certified record without the audit it now needs is solved again (deterministic)
+    todo = [j for j in jobs if j[:4] not in done or (
+        wants_audit(j[2], j[3]) and done[j[:4]]["success"] and "audit" not in done[j[:4]])]
     try:
         from tqdm import tqdm
         bar = tqdm(total=len(todo), disable=args.no_progress or not sys.stderr.isatty(),
@@ -161,7 +215,8 @@ def main(argv: list[str] | None = None) -> int:
         bar = None
     with journal.open("a") as fh:
         for case, alpha, i, v, x1, x2 in todo:
-            rec = _record(case, alpha, i, v, x1, x2, bvp_options)
+            rec = _record(case, alpha, i, v, x1, x2, bvp_options,
+                          audit_opts if wants_audit(i, v) else None)
             done[(case, alpha, i, v)] = rec
             fh.write(json.dumps(rec) + "\n")
             fh.flush()
@@ -184,6 +239,8 @@ def main(argv: list[str] | None = None) -> int:
                         and k[3] == v and k[2] < args.n]
                 if rows:
                     stats[v] = _summary(rows)
+                    if (aud := _audit_summary(rows)) is not None:
+                        stats[v]["audit"] = aud
             ref = stats.get("solve_bvp", {}).get("median_time")
             for v, s in stats.items():
                 ratio = s["median_time"] / ref if ref else float("nan")
@@ -197,6 +254,18 @@ def main(argv: list[str] | None = None) -> int:
                       f"{J[0]:>8.4f} {J[1]:>8.4f} {s['median_time']:>7.3f} "
                       f"{s['max_time']:>7.2f} {ratio:>6.2f} {s['median_cpu_time']:>6.3f}  "
                       f"{fails or ''}")
+    audited = [s for s in summary["rows"] if "audit" in s]
+    if audited:
+        print(f"\nindependent audit (swarmocp.audit; beaten: gain > reported Nash gap + "
+              f"{AUDIT_TOL:g})")
+        print(f"{'case':<12} {'alpha':>5} {'method':<20} {'n':>4} {'max gain':>10} "
+              f"{'max excess':>10} {'beaten':>6} {'>tol':>5} {'med s':>7} {'cpu s':>7}")
+        for s in audited:
+            a = s["audit"]
+            print(f"{s['case']:<12} {s['alpha']:>5g} {s['variant']:<20} {a['n']:>4} "
+                  f"{a['max_gain']:>10.2e} {a['max_excess']:>10.2e} {a['n_beaten']:>6} "
+                  f"{a['n_gain_above_tol']:>5} {a['median_wall_time']:>7.1f} "
+                  f"{a['median_cpu_time']:>7.1f}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     summary["meta"] = run_metadata(seed=0, config=vars(args))
