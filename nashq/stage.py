@@ -61,11 +61,10 @@ import numpy as np
 
 from swarmocp.bimatrix import (
     EQUILIBRIUM_TOL,
-    expected_payoffs,
     is_equilibrium,
     lemke_howson_batch,
     payoff_scale,
-    regret,
+    values_and_regrets,
 )
 
 __all__ = [
@@ -169,8 +168,9 @@ def _resolve(method: str, n: int, m: int) -> str:
 def _regret(A: np.ndarray, B: np.ndarray, s1: np.ndarray, s2: np.ndarray
             ) -> tuple[np.ndarray, np.ndarray]:
     """Values ``(..., 2)`` and largest regret ``(...)`` of strategy pairs
-    (:func:`swarmocp.bimatrix.expected_payoffs`, :func:`swarmocp.bimatrix.regret`)."""
-    return expected_payoffs(A, B, s1, s2), regret(A, B, s1, s2).max(axis=-1)
+    (:func:`swarmocp.bimatrix.values_and_regrets`)."""
+    values, regrets = values_and_regrets(A, B, s1, s2)
+    return values, regrets.max(axis=-1)
 
 
 def _select(values: np.ndarray, found: np.ndarray, scale: np.ndarray) -> np.ndarray:

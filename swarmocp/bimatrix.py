@@ -5,15 +5,17 @@ Nash-Q stage games (:mod:`nashq.stage`) both solve bimatrix games ``(A, B)``:
 the row player (player 1) receives ``A``, the column player (player 2)
 ``B``, both maximize. This module is their one solver and their one check.
 
-- :func:`is_equilibrium`, :func:`regret`, :func:`expected_payoffs`: the
-  mutual-best-response test, with a tolerance relative to
-  :func:`payoff_scale`.
+- :func:`is_equilibrium`, :func:`regret`, :func:`expected_payoffs` (and
+  :func:`values_and_regrets`, both at once): the mutual-best-response test,
+  with a tolerance relative to :func:`payoff_scale`.
 - :func:`lemke_howson`, :func:`lemke_howson_batch`: the Lemke-Howson path
   from the artificial equilibrium, dropping one label, in float tableaux
   (von Stengel 2002, "Computing equilibria for two-person games"),
-  vectorized over a batch of games. Degenerate games are handled explicitly:
-  ratio-test ties are broken lexicographically, a pivot limit ends the path
-  with a status, and every outcome carries an :class:`LHStatus`.
+  vectorized over a batch of games (formerly ``nashq/lemke.py``; the same
+  arithmetic, so identical results on nondegenerate games). Degenerate games
+  are handled explicitly: ratio-test ties are broken lexicographically, a
+  pivot limit ends the path with a status, and every outcome carries an
+  :class:`LHStatus`.
 - :func:`solve_bimatrix`: one selected equilibrium (pure equilibria, else
   Lemke-Howson from every label; nashpy's support enumeration on request).
 
@@ -49,6 +51,7 @@ __all__ = [
     "payoff_scale",
     "regret",
     "solve_bimatrix",
+    "values_and_regrets",
 ]
 
 #: Default tolerance of :func:`is_equilibrium`, relative to :func:`payoff_scale`.
@@ -105,7 +108,7 @@ def _check_games(A: np.ndarray, B: np.ndarray, ndim: int | None = None
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
     if A.shape != B.shape or A.ndim < 2 or (ndim is not None and A.ndim != ndim):
-        want = {2: "(n, m)", 3: "(N, n, m)"}.get(ndim, "(..., n, m)")  # type: ignore[arg-type]
+        want = {2: "(n, m)", 3: "(N, n, m)"}.get(ndim or 0, "(..., n, m)")
         raise ValueError(f"`A` and `B` must be payoff matrices of the same shape {want}; "
                          f"got {A.shape} and {B.shape}")
     if A.shape[-1] == 0 or A.shape[-2] == 0:
@@ -138,6 +141,26 @@ def payoff_scale(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
     return 1.0 + np.maximum(np.abs(A).max(axis=(-2, -1)), np.abs(B).max(axis=(-2, -1)))
+
+
+def values_and_regrets(A: np.ndarray, B: np.ndarray, p: np.ndarray, q: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`expected_payoffs` and :func:`regret` in one pass.
+
+    Parameters
+    ----------
+    A, B : ndarray, shape (..., n, m)
+    p : ndarray, shape (..., n)
+    q : ndarray, shape (..., m)
+
+    Returns
+    -------
+    values : ndarray, shape (..., 2)
+    regrets : ndarray, shape (..., 2)
+    """
+    A, B = _check_games(A, B)
+    p, q = _check_strategies(A, p, q)
+    return _values_and_regrets(A, B, p, q)
 
 
 def _values_and_regrets(A: np.ndarray, B: np.ndarray, p: np.ndarray, q: np.ndarray
@@ -265,7 +288,7 @@ class LemkeHowsonResult:
 
 
 def _pivot(T: np.ndarray, basis: np.ndarray, col: np.ndarray, inv: slice
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """One pivot per game: column ``col[b]`` enters ``T[b]``.
 
     Ratio test: the smallest ``rhs / c`` over rows with ``c > PIVOT_EPS``;
@@ -273,8 +296,8 @@ def _pivot(T: np.ndarray, basis: np.ndarray, col: np.ndarray, inv: slice
     of the basis inverse ``T[:, :, inv]`` divided by ``c`` (column by column,
     smallest first), which equals perturbing the right-hand side by
     ``(eps, eps^2, ...)``: no vertex is visited twice, the path cannot cycle.
-    Returns ``(leaving label, ok, tie)``: ``ok`` False where no entry was
-    positive, ``tie`` True where the ratio test was tied.
+    Returns ``(leaving label, ok, tied)``: ``ok`` False where no entry was
+    positive, ``tied`` True where the ratio test was tied (``None``: nowhere).
     """
     ar = np.arange(T.shape[0])
     c = T[ar, :, col]  # (N, rows)
@@ -284,8 +307,10 @@ def _pivot(T: np.ndarray, basis: np.ndarray, col: np.ndarray, inv: slice
     ok = np.isfinite(ratio).any(axis=1)
     rmin = ratio.min(axis=1, keepdims=True)
     tie = ratio <= rmin + TIE_RTOL * (1.0 + np.abs(np.where(np.isfinite(rmin), rmin, 0.0)))
-    tied = ok & (tie.sum(axis=1) > 1)
-    if tied.any():
+    tied = None
+    n_ok = np.count_nonzero(ok)  # games without a pivot have every row "tied" (inf <= inf)
+    if np.count_nonzero(tie) > n_ok + tie.shape[1] * (tie.shape[0] - n_ok):
+        tied = ok & (np.count_nonzero(tie, axis=1) > 1)  # some game has a tied ratio test
         g = np.nonzero(tied)[0]
         t, cg, Binv = tie[g], c[g], T[g][:, :, inv]
         for k in range(Binv.shape[2]):
@@ -304,7 +329,7 @@ def _pivot(T: np.ndarray, basis: np.ndarray, col: np.ndarray, inv: slice
     T[ar, r, :] = row
     leaving = basis[ar, r].copy()
     basis[ar, r] = col
-    return leaving, ok, tied
+    return leaving, ok, tied  # tied None: no tie in any game
 
 
 def lemke_howson_batch(A: np.ndarray, B: np.ndarray, label: int | np.ndarray = 0, *,
@@ -313,9 +338,13 @@ def lemke_howson_batch(A: np.ndarray, B: np.ndarray, label: int | np.ndarray = 0
     """Lemke-Howson from the artificial equilibrium, dropping ``label``, for a batch of games.
 
     Every game of the batch follows its own path, pivots of all games in the
-    same tableau being one numpy operation. Ratio-test ties are broken
-    lexicographically (see :func:`_pivot`), so degenerate games cannot make a
-    path cycle; the pivot limit is a second guard. Each pair where a path
+    same tableau being one numpy operation. Ratio-test ties (degenerate
+    games) are broken lexicographically by the rows of the basis inverse
+    divided by the pivot column, which is the perturbation ``1 + (eps,
+    eps^2, ...)`` of the right-hand side: no basis is visited twice and the
+    path cannot cycle (ties are judged within :data:`TIE_RTOL`, so in floats
+    the pivot limit remains as a second guard). Nondegenerate ratio tests
+    have no ties and pivot as without the rule. Each pair where a path
     ended is checked with :func:`is_equilibrium` on the original game.
 
     Parameters
@@ -371,8 +400,8 @@ def lemke_howson_batch(A: np.ndarray, B: np.ndarray, label: int | np.ndarray = 0
     active = np.ones(N, dtype=bool)
     good = np.ones(N, dtype=bool)
     degenerate = np.zeros(N, dtype=bool)
-    n_piv = np.zeros(N, dtype=int)
-    for _ in range(max_pivots):
+    n_piv = np.full(N, max_pivots, dtype=int)  # pivots made; set where a path ends
+    for it in range(max_pivots):
         if not active.any():
             break
         for use_p in (True, False):
@@ -384,11 +413,12 @@ def lemke_howson_batch(A: np.ndarray, B: np.ndarray, label: int | np.ndarray = 0
             leaving, ok, tied = _pivot(Tsub, bsub, entering[idx], inv)
             T[idx], basis[idx] = Tsub, bsub
             good[idx] &= ok
-            degenerate[idx] |= tied
-            n_piv[idx] += ok
+            if tied is not None:
+                degenerate[idx] |= tied
             finished = (leaving == lab[idx]) | ~ok
             entering[idx] = leaving
             active[idx[finished]] = False
+            n_piv[idx[finished]] = it + ok[finished]
         in_p = ~in_p
     ar = np.arange(N)[:, None]
     x = np.zeros((N, L))

@@ -26,6 +26,7 @@ from swarmocp.bimatrix import (
     payoff_scale,
     regret,
     solve_bimatrix,
+    values_and_regrets,
 )
 
 SETTINGS = settings(max_examples=120, deadline=None,
@@ -321,6 +322,9 @@ def test_regret_and_values_match_a_plain_computation(game, seed: int) -> None:
     np.testing.assert_allclose(r, [max(np.max(A @ q) - v[0], 0), max(np.max(p @ B) - v[1], 0)],
                                rtol=1e-9, atol=atol)
     assert np.all(r >= 0)
+    both = values_and_regrets(A, B, p, q)
+    np.testing.assert_array_equal(both[0], v)
+    np.testing.assert_array_equal(both[1], r)
     # batched: leading axes broadcast
     rb = regret(np.stack([A, A]), np.stack([B, B]), np.stack([p, p]), q)
     np.testing.assert_array_equal(rb, [r, r])
