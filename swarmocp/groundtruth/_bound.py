@@ -29,7 +29,8 @@ Support values are *verified*, not trusted: along the extremal control's arcs th
 exact costate ``lam(t)`` gives ``d/dt (lam . x) = sum_e (u_e - u_arc,e) x_s
 (lam_t(e) - lam_s(e))`` for any admissible ``u``, which is ``<= 0`` wherever the arc's
 control has the sign of ``lam_t - lam_s``. The violations of that sign condition are
-bounded by adaptive bisection with a Lipschitz bound and added to ``lam(0) . x0``
+bounded by adaptive bisection with Taylor models of the exact costate and added to
+``lam(0) . x0``
 (:func:`verified_support`), so ``h(c)`` is an upper bound of the true support value up
 to floating-point rounding, even where the sweep missed switches.
 """
