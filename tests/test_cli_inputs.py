@@ -145,7 +145,7 @@ def test_second_writer_is_refused_while_the_first_holds_the_lock(tmp_path, capsy
         holder.wait()
 
 
-def test_two_concurrent_runs_one_refused_the_file_complete_and_correct(tmp_path):
+def test_two_concurrent_runs_one_refused_the_file_complete_and_correct(tmp_path, capsys):
     ref = tmp_path / "ref.h5"
     generate_dataset(so.get_case("two-region"), ref, n=24, seed=4, workers=1, progress=False)
     out = tmp_path / "d.h5"
@@ -157,12 +157,14 @@ def test_two_concurrent_runs_one_refused_the_file_complete_and_correct(tmp_path)
     deadline = time.time() + 120
     while not lock_path(out).exists() and first.poll() is None and time.time() < deadline:
         time.sleep(0.005)
-    second = subprocess.run(cmd, capture_output=True, text=True, env=ENV, check=False)
+    assert first.poll() is None, "the first run ended before the second could start"
+    # the second writer: this test's own process, the same command line
+    assert main(cmd[3:]) == 2
+    err = capsys.readouterr().err
+    _one_line(err)
+    assert "another swarmocp run is writing" in err and "Errno" not in err
     f_out, f_err = first.communicate(timeout=300)
     assert first.returncode == 0, f_err
-    assert second.returncode == 2
-    assert "another swarmocp run is writing" in second.stderr
-    assert "Traceback" not in second.stderr and "Errno" not in second.stderr
     ds = load_dataset(out)
     assert ds.complete and ds.n == 24
     assert ds.differences(load_dataset(ref)) == []

@@ -101,8 +101,9 @@ def test_metrics_json_matches_markdown_table(tiny):
     with open(out / "per_state.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 6
-    assert list(rows[0]) == ["method", "x1_1", "x1_2", "x2_1", "x2_2", "V1_hat", "V2_hat",
-                             "V1_true", "V2_true", "nash_gap"]
+    assert list(rows[0]) == ["method", "state", "x1_1", "x1_2", "x2_1", "x2_2", "V1_hat",
+                             "V2_hat", "V1_true", "V2_true", "nash_gap", "certificate"]
+    assert [int(x["state"]) for x in rows] == list(range(6))
     v_hat = np.array([float(x["V1_hat"]) for x in rows])
     v_true = np.array([float(x["V1_true"]) for x in rows])
     assert np.isclose((v_hat - v_true).mean(), r["payoff_gap"][0], atol=1e-9)

@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 
 from ..export import export_model
-from .common import add_game_options, check_output_dir, game_from_args, print_json
+from .common import (
+    add_game_options,
+    check_output_dir,
+    cleanup_new_dir,
+    game_from_args,
+    print_json,
+)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -22,7 +28,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     game = game_from_args(args)
     check_output_dir(args.out, "--out")
-    manifest = export_model(game, args.out)
+    with cleanup_new_dir(args.out):
+        manifest = export_model(game, args.out)
     if args.json:
         print_json(manifest)
     else:
