@@ -8,6 +8,7 @@ import pickle
 import numpy as np
 import pytest
 
+import swarmocp as so
 from swarmocp import (
     Graph,
     OpenLoopSchedule,
@@ -168,24 +169,27 @@ def test_restarts_are_seeded_recorded_and_named_in_the_message():
     assert r.status == Status.CERTIFIED_MIXED
 
 
-def test_default_restarts_find_the_pure_equilibrium_the_guesses_miss():
-    """Ten-region state 12 (seed 0): every default guess cycles (period 4), yet a pure
-    equilibrium exists; the default restarts reach it (the 30th with seed 0), and the
-    screen keeps most restarts from being iterated at all."""
+def test_restarts_screen_and_a_falsely_certified_pure_point_is_rejected():
+    """Ten-region state 12 (seed 0): every default guess cycles (period 4). With the local
+    best response alone, the 30th restart (seed 0) gave a "certified" pure equilibrium that
+    player 1 beats by ~8.7e-5 (the independent audit agrees); the global search over
+    terminal costates rejects it, so the default solve certifies a mixed equilibrium after
+    screening all 40 restarts, most of them without iterating."""
     game = get_case("ten-region")
     x1, x2 = sample_states(10, 150, seed=0)
-    base = solve_open_loop(game, x1[12], x2[12], restarts=0)
-    assert base.status == Status.CERTIFIED_MIXED
+    local = solve_open_loop(game, x1[12], x2[12], br_options={"global_search": False})
+    assert local.status == Status.CERTIFIED_PURE
+    assert local.diagnostics["selected"] == "restart 29"
+    br = so.best_response(game, 1, x1[12], local.x2[-1])
+    assert br.payoff - local.payoffs[0] > 5e-5
     r = solve_open_loop(game, x1[12], x2[12])
-    assert r.status == Status.CERTIFIED_PURE and r.nash_gap <= 1e-5
-    assert r.diagnostics["selected"] == "restart 29"
-    assert r.diagnostics["restarts_used"] == 30
+    assert r.status == Status.CERTIFIED_MIXED and r.nash_gap <= 1e-5
+    assert r.diagnostics["restarts_used"] == 40
     iterated = [b for b in r.diagnostics["best_response_iteration"]
                 if b["guess"].startswith("restart")]
-    assert 1 <= len(iterated) < 15 and all(b["rounds"] <= 3 for b in iterated)
+    assert len(iterated) < 20 and all(b["rounds"] <= 3 for b in iterated)
     screened = [c for c in r.diagnostics["candidates"] if c["guess"].startswith("restart")]
-    assert len(screened) == 30 and all(np.isfinite(c["screen_gap"]) for c in screened)
-    assert np.all(r.payoffs > base.payoffs)  # the pure equilibrium is better for both
+    assert len(screened) == 40 and all(np.isfinite(c["screen_gap"]) for c in screened)
 
 
 def test_restarts_default_by_method():

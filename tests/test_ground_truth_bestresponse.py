@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import swarmocp as so
 from swarmocp import OpenLoopSchedule, get_case, simulate
 from swarmocp._pwc import expm_batch, flows, forward
 from swarmocp.groundtruth._bestresponse import _GridProblem, _opponents, best_response, nash_gap
@@ -131,3 +132,66 @@ def test_best_response_validation():
         best_response(game, 1, [0.5, 0.5, 0.5, -0.5], x)
     with pytest.raises(TypeError, match="schedule"):
         nash_gap(game, x, x, "not a schedule")
+
+
+# ----------------------------------------------------------------- global search over costates
+def _reproducer() -> tuple[np.ndarray, np.ndarray]:
+    """The ten-region state of the sound-certificates issue (alpha = 1)."""
+    x1 = np.array([0.057498, 0.070536, 0.084034, 0.214608, 0.191979, 0.199062, 0.029073,
+                   0.006109, 0.000147, 0.146952])
+    x2 = np.array([0.011680, 0.017135, 0.029602, 0.184839, 0.397708, 0.050803, 0.013522,
+                   0.109949, 0.065483, 0.119280])
+    return x1 / x1.sum(), x2 / x2.sum()
+
+
+def test_global_search_finds_the_missed_deviation():
+    """Without the costate search the solver certifies a pair that player 1 beats by 1.1e-3;
+    the global best response finds that deviation, and re-simulation confirms it."""
+    game = get_case("ten-region", alpha=1.0)
+    x1, x2 = _reproducer()
+    local = so.solve_open_loop(game, x1, x2, br_options={"global_search": False})
+    assert local.equilibrium == "pure"
+    np.testing.assert_allclose(local.payoffs, [0.072883, 0.068739], atol=2e-6)
+    y2 = local.x2[-1]
+    br = best_response(game, 1, x1, y2, starts=[(local.schedule.times, local.schedule.u1)])
+    assert br.payoff >= 0.073975 - 1e-6
+    dev = so.simulate(game, OpenLoopSchedule(times=br.times, u1=br.controls, u2=br.controls),
+                      x1, x1)
+    np.testing.assert_allclose(dev.x1[-1], br.final_state, atol=1e-12)
+    gap = nash_gap(game, x1, x2, local.schedule)
+    assert gap.gains[0] >= 1.0e-3
+
+
+def test_reproducer_certified_with_global_search():
+    """With the costate search the returned equilibrium differs and survives it."""
+    game = get_case("ten-region", alpha=1.0)
+    x1, x2 = _reproducer()
+    res = so.solve_open_loop(game, x1, x2)
+    assert res.success
+    assert abs(res.payoffs[0] - 0.072883) > 1e-4  # not the falsely certified pair
+    gap = nash_gap(game, x1, x2, res.schedule, bank_size=4000, n_basins=8, seed=3)
+    assert gap.gap <= 1e-5
+
+
+def test_direction_bank_flows_are_exact_reachable_states():
+    """Each bank entry's flow maps any density to a reachable final state (a density)."""
+    from swarmocp.groundtruth._costate import direction_bank
+
+    game = get_case("four-region")
+    bank = direction_bank(game, 64, seed=1)
+    assert bank.flows.shape == (bank.directions.shape[0], 4, 4)
+    np.testing.assert_allclose(bank.flows.sum(axis=1), 1.0, atol=1e-12)  # mass conserved
+    assert np.all(bank.flows >= -1e-15)
+    # the vertex directions gather at least as much mass as doing nothing
+    x0 = np.full(4, 0.25)
+    X = bank.flows[:4] @ x0
+    assert np.all(np.diag(X) >= 0.25 - 1e-12)
+
+
+def test_best_response_options_validated():
+    with pytest.raises(ValueError, match="`n_basins` must be an integer >= 1; got 0"):
+        so.groundtruth.BestResponseOptions(n_basins=0)
+    with pytest.raises(ValueError, match="`global_search` must be True or False; got 'yes'"):
+        so.groundtruth.BestResponseOptions(global_search="yes")
+    with pytest.raises(ValueError, match=r"unknown best-response option\(s\) \['bogus'\]"):
+        best_response(get_case("two-region"), 1, [0.5, 0.5], [0.5, 0.5], options={"bogus": 1})

@@ -49,11 +49,18 @@ from .._pwc import compress, expm_batch, flows, forward, merge_times, resample
 from ..game import SwarmGame
 from ..policy import OpenLoopSchedule
 from ..simulate import simulate
+from ._costate import costate_search, direction_bank
 from ._sweep import clear_memo as sweep_clear_memo
 from ._sweep import extremal_control, final_state
 
 __all__ = ["BestResponse", "BestResponseOptions", "NashGap", "best_response", "clear_memo",
            "nash_gap", "response_objective"]
+
+#: Starts polished besides the given ones when the global search runs (``n_polished=None``).
+GLOBAL_POLISHED = 3
+
+#: Largest default direction bank (``bank_size = 0``).
+BANK_MAX = 6000
 
 _GL_NODES = np.array([0.5 - np.sqrt(0.15), 0.5, 0.5 + np.sqrt(0.15)])
 _GL_WEIGHTS = np.array([5.0, 8.0, 5.0]) / 18.0
@@ -83,9 +90,24 @@ class BestResponseOptions:
         Rounds of exact bang-bang polishing of each start and each local solution.
     n_polished : int or None, default None
         Polish only the given starts and this many of the other starts (the best by
-        payoff); None: all.
+        payoff); None: all, or :data:`GLOBAL_POLISHED` when the global search runs.
     seed : int, default 0
         Seed of the random starts (results are deterministic).
+    global_search : bool, default True
+        Add the global search over terminal costates (:mod:`._costate`) to the
+        starts whenever ``max_iter > 0``: the game's direction bank screens the
+        reachable set, and the ``n_basins`` best distinct entries (plus the
+        candidate's payoff gradient and the opponent's final density as
+        directions) are refined by the fixed-point map ``c <- grad phi(X(c))``.
+    bank_size : int, default 0
+        Directions in the bank (at least; 0: ``bank_per_vertex_squared * M**2``,
+        at most :data:`BANK_MAX`).
+    bank_per_vertex_squared : int, default 30
+        Bank directions per squared vertex count when ``bank_size`` is 0.
+    n_basins : int, default 4
+        Distinct best bank entries refined by the fixed-point map.
+    n_fixed_point : int, default 40
+        Iterations of the fixed-point map per basin.
     """
 
     n_intervals: int = 24
@@ -95,6 +117,11 @@ class BestResponseOptions:
     n_polish: int = 4
     n_polished: int | None = None
     seed: int = 0
+    global_search: bool = True
+    bank_size: int = 0
+    bank_per_vertex_squared: int = 30
+    n_basins: int = 4
+    n_fixed_point: int = 40
 
     def __post_init__(self) -> None:
         _check_int("n_intervals", self.n_intervals, 1)
@@ -105,6 +132,13 @@ class BestResponseOptions:
         if self.n_polished is not None:
             _check_int("n_polished", self.n_polished, 0)
         _check_int("seed", self.seed, 0)
+        if not isinstance(self.global_search, bool):
+            raise ValueError(f"`global_search` must be True or False; got "
+                             f"{self.global_search!r}")
+        _check_int("bank_size", self.bank_size, 0)
+        _check_int("bank_per_vertex_squared", self.bank_per_vertex_squared, 1)
+        _check_int("n_basins", self.n_basins, 1)
+        _check_int("n_fixed_point", self.n_fixed_point, 1)
 
     def replace(self, **changes: Any) -> BestResponseOptions:
         """A copy with some fields changed (validated again)."""
@@ -395,13 +429,22 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
     rng = np.random.default_rng(seed)
     for _ in range(n_random):
         cands.append(extremal_control(game, rng.normal(size=M)))
+    if max_iter > 0 and opts.global_search:
+        size = opts.bank_size or min(opts.bank_per_vertex_squared * M * M, BANK_MAX)
+        bank = direction_bank(game, size, seed)
+        found = costate_search(game, x0, Y, w, bank=bank, n_basins=opts.n_basins,
+                               n_iter=opts.n_fixed_point, directions=[*grads, *Y])
+        cands.extend((t_s, u_s) for _, t_s, u_s, _ in found)
     vals: list[float] = []
     raw = []
     for t_s, u_s in cands:
         v, xT = _value(game, x0, Y, w, t_s, u_s)
         vals.append(v)
         raw.append((v, t_s, u_s, xT))
-    # polish the given starts and the best n_polished others (all by default)
+    # polish the given starts and the best n_polished others (default: all; with the global
+    # search, whose fixed-point refinement is the same map, the best GLOBAL_POLISHED others)
+    if n_polished is None and max_iter > 0 and opts.global_search:
+        n_polished = GLOBAL_POLISHED
     limit = len(cands) if n_polished is None else n_given + n_polished
     rank = list(range(n_given)) + [int(k) for k in np.argsort(-np.array(vals[n_given:]),
                                                                 kind="stable") + n_given]

@@ -1,0 +1,236 @@
+"""Global best-response search over terminal costates (docs/ground_truth.md, "Best response").
+
+With the hard bang-bang law the costate equation does not involve the state, so
+the control :func:`~swarmocp.groundtruth._sweep.extremal_control` returns for a
+terminal costate ``c`` is the same from every initial density: its flow is one
+matrix ``Phi(c)`` (shape ``(M, M)``) and the final state is ``X(c) = Phi(c) x0``,
+the point of the reachable set exposed by ``c``. Any optimal best response
+satisfies the PMP with ``lam(T) = grad phi(x*(T))``, so its final state is a
+fixed point ``x = X(grad phi(x))``: the best response is the maximum of
+``phi(X(c))`` over terminal costates ``c``, a search in ``M - 1`` dimensions
+(``c`` matters modulo the all-ones direction and a positive scale) instead of
+over hundreds of control values.
+
+The search has two stages.
+
+1. **Screening with a direction bank.** For a fixed, seeded set of directions
+   (each vertex ``e_j``, its negative ``-e_j``, each difference ``e_i - e_j`` of
+   neighbours in the graph, and random Gaussian directions) the flows ``Phi(c)``
+   are computed once per game (:func:`direction_bank`, cached in memory). For any
+   initial density and opponent, ``phi(Phi x0)`` over the whole bank is then one
+   batched product: every bank entry is an exact admissible control, so each value
+   is an exact lower bound on the best response.
+2. **Fixed-point refinement.** From the best distinct bank entries (and from
+   directions the caller knows: the candidate's payoff gradient, the opponent's
+   final density), the map ``c <- grad phi(X(c))`` is iterated with the exact
+   sweep until the final state stops moving, a visited state recurs, or the
+   iteration limit; the best exact value seen is kept. Basins that reach a state
+   another basin visited are stopped early (they would follow the same path).
+
+Every value returned is the exact payoff of an admissible control, so the search
+is a lower bound on the supremum; it finds the global maximum when one of its
+basins contains it. The independent audit (:mod:`swarmocp.audit`) and, for convex
+payoffs, the proved bound (:mod:`swarmocp.groundtruth._bound`) check it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._pwc import expm_batch
+from ..game import SwarmGame
+from ._sweep import extremal_control, final_state
+
+__all__ = ["DirectionBank", "costate_search", "direction_bank"]
+
+
+@dataclass(frozen=True, eq=False)
+class DirectionBank:
+    """Terminal costates and the exact flows of their extremal controls.
+
+    Attributes
+    ----------
+    directions : ndarray, shape (N, M)
+    flows : ndarray, shape (N, M, M)
+        ``flows[k] @ x0`` is the final state from ``x0`` under the (step-wise) extremal
+        control of ``directions[k]``, for every initial density ``x0``.
+    """
+
+    directions: np.ndarray
+    flows: np.ndarray
+
+
+_BANKS: dict[tuple[SwarmGame, int, int], DirectionBank] = {}
+
+
+def _bank_directions(game: SwarmGame, size: int, seed: int) -> np.ndarray:
+    M = game.n_vertices
+    eye = np.eye(M)
+    rows = [eye, -eye]
+    src, dst = game.graph.sources, game.graph.targets
+    rows.append(eye[dst] - eye[src])
+    rows.append(eye[src] - eye[dst])
+    c = np.concatenate(rows)
+    n_random = max(size - c.shape[0], 0)
+    rng = np.random.default_rng(seed)
+    return np.concatenate([c, rng.normal(size=(n_random, M))])
+
+
+def direction_bank(game: SwarmGame, size: int = 0, seed: int = 0) -> DirectionBank:
+    """The game's bank of directions with the flows of their controls (cached per game, size, seed).
+
+    The bank's controls come from a batched sweep on a uniform grid of steps
+    (:func:`_batched_flows`): each is bang-bang with switches on the grid, an
+    exact admissible control whose flow is exact, so ``flows[k] @ x0`` is a
+    reachable final state (a screening value and a lower bound); the fixed-point
+    refinement then uses the exact sweep.
+
+    Parameters
+    ----------
+    game : SwarmGame
+    size : int
+        At least this many directions: the structured ones (vertices, their
+        negatives, both signs of every edge's difference) and random ones to fill up.
+    seed : int
+        Seed of the random directions.
+    """
+    key = (game, int(size), int(seed))
+    bank = _BANKS.get(key)
+    if bank is not None:
+        return bank
+    dirs = _bank_directions(game, size, seed)
+    flows = _batched_flows(game, dirs)
+    dirs.setflags(write=False)
+    flows.setflags(write=False)
+    if len(_BANKS) >= 32:
+        _BANKS.clear()
+    bank = _BANKS[key] = DirectionBank(directions=dirs, flows=flows)
+    return bank
+
+
+#: Steps of the bank's batched sweep (at least; more where the rates need them).
+BANK_STEPS = 32
+
+
+def _batched_flows(game: SwarmGame, C: np.ndarray) -> np.ndarray:
+    """Flows ``(N, M, M)`` of the step-wise bang-bang controls of terminal costates ``C`` (N, M).
+
+    Backward from ``lam(T) = c``, each step of length ``delta`` takes the pattern
+    of the costate at its end (``u_e = u_max`` where ``lam_t > lam_s``) and its exact
+    flow ``expm(delta A(u))``; the flows of each pattern are computed once.
+    """
+    g = game.graph
+    T = game.horizon
+    D = g.incidence
+    lo, hi = g.u_min_array, g.u_max_array
+    active = hi > lo
+    rate = float(np.max(np.abs(g.generator(hi)).sum(axis=0)))
+    n = max(BANK_STEPS, int(np.ceil(T * rate / 0.5)))
+    delta = T / n
+    N, M = C.shape
+    cache: dict[bytes, int] = {}
+    table: list[np.ndarray] = []
+    lam = np.array(C, dtype=float)
+    steps = []
+    Qs = np.empty((0, M, M))
+    for _ in range(n):
+        pat = ((lam @ D) > 0) & active  # (N, E)
+        packed = np.packbits(pat, axis=1)
+        keys = [row.tobytes() for row in packed]
+        new = [k for k in dict.fromkeys(keys) if k not in cache]
+        if new:
+            pats = np.unpackbits(np.frombuffer(b"".join(new), dtype=np.uint8).reshape(
+                len(new), -1), axis=1, count=pat.shape[1]).astype(bool)
+            A = np.stack([g.generator(np.where(p, hi, lo)) for p in pats]) * delta
+            Q = expm_batch(A)
+            for k, q in zip(new, Q, strict=True):
+                cache[k] = len(table)
+                table.append(q)
+            Qs = np.stack(table)
+        idx = np.fromiter((cache[k] for k in keys), dtype=np.intp, count=N)
+        steps.append(idx)
+        lam = np.einsum("nji,nj->ni", Qs[idx], lam)  # lam_k = Q^T lam_{k+1}
+    F = np.broadcast_to(np.eye(M), (N, M, M)).copy()
+    for idx in reversed(steps):  # forward in time: the last backward step is the first
+        F = Qs[idx] @ F
+    return F
+
+
+def _objective(game: SwarmGame, X: np.ndarray, Y: np.ndarray, w: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """``phi`` and its gradient at each row of ``X`` (N, M): values (N,), gradients (N, M)."""
+    N, M = X.shape
+    D = (X[:, None, :] - Y[None, :, :]).reshape(-1, M)
+    S, dS = game.algebra.boltzmann_and_grad(D)
+    S = S.reshape(N, -1)
+    dS = dS.reshape(N, Y.shape[0], M)
+    return S @ w, np.einsum("j,njm->nm", w, dS)
+
+
+def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, *,
+                   bank: DirectionBank, n_basins: int = 4, n_iter: int = 40,
+                   directions: list[np.ndarray] | None = None, same_atol: float = 1e-7
+                   ) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray]]:
+    """Local maxima of ``phi(X(c))`` found from the bank's best entries by the fixed-point map.
+
+    Parameters
+    ----------
+    game : SwarmGame
+    x0 : ndarray, shape (M,)
+        The player's initial density.
+    Y : ndarray, shape (n, M); w : ndarray, shape (n,)
+        Opponent final states and their probabilities (``phi = sum_j w_j S_a(x - y_j)``).
+    bank : DirectionBank
+    n_basins : int
+        Distinct best bank entries (by final state) refined by the fixed-point map.
+    n_iter : int
+        Iterations of ``c <- grad phi(X(c))`` per basin.
+    directions : list of ndarray, optional
+        Extra starting costates, refined first.
+    same_atol : float
+        Final states closer than this (max norm) are the same point.
+
+    Returns
+    -------
+    list of (value, times, u, final_state)
+        One entry per refined basin, each the best exact point of its path.
+    """
+    X = bank.flows @ x0  # (N, M)
+    vals, grads = _objective(game, X, Y, w)
+    order = np.argsort(-vals, kind="stable")
+    starts: list[np.ndarray] = [np.asarray(c, dtype=float) for c in directions or []]
+    picked: list[np.ndarray] = []
+    for k in order:
+        if len(picked) >= n_basins:
+            break
+        if any(np.max(np.abs(X[k] - p)) <= same_atol for p in picked):
+            continue
+        picked.append(X[k])
+        starts.append(grads[k])  # the first fixed-point step from this entry
+    M = x0.shape[0]
+    seen = np.empty((len(starts) * max(n_iter, 1), M))
+    n_seen = 0
+    out = []
+    for c0 in starts:
+        c = c0
+        best: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+        prev: np.ndarray | None = None
+        for _ in range(max(n_iter, 1)):
+            t, u = extremal_control(game, c)
+            xT = final_state(game, t, u, x0)
+            v, gr = _objective(game, xT[None, :], Y, w)
+            if best is None or v[0] > best[0]:
+                best = (float(v[0]), t, u, xT)
+            if prev is not None and np.max(np.abs(xT - prev)) <= 1e-13:
+                break  # a fixed point
+            if n_seen and np.min(np.max(np.abs(seen[:n_seen] - xT), axis=1)) <= same_atol:
+                break  # on a path already followed
+            seen[n_seen] = xT
+            n_seen += 1
+            prev = xT
+            c = gr[0]
+        if best is not None:
+            out.append(best)
+    return out
