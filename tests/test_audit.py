@@ -82,6 +82,46 @@ def test_mixture_weights_match_a_single_opponent(two_region):
     assert mix.payoff == pytest.approx(0.5 * g.sum(), abs=1e-12)
 
 
+class _MixedResult:
+    """A duck-typed mixed OpenLoopResult: supports on ``schedule.times`` with probabilities."""
+
+    equilibrium = "mixed"
+
+    def __init__(self, schedule, s1, s2, p1, p2):
+        self.schedule = schedule
+        self.strategies1, self.strategies2 = s1, s2
+        self.probabilities1, self.probabilities2 = np.asarray(p1), np.asarray(p2)
+
+
+def test_mixed_pair_is_judged_against_every_support(two_region):
+    T = two_region.horizon
+    x1, x2 = np.array([0.3, 0.7]), np.array([0.6, 0.4])
+    t = np.array([0.0, 1.0, T])
+    a = np.array([[0.0, 1.0], [0.0, 1.0]])
+    b = np.array([[1.0, 0.0], [0.0, 0.0]])
+    sched = so.OpenLoopSchedule(times=t, u1=a, u2=b)
+    res = _MixedResult(sched, [a, b], [b, a], [0.25, 0.75], [0.6, 0.4])
+    audit = audit_equilibrium(two_region, x1, x2, res, options=FAST)
+    assert audit.equilibrium == "mixed"
+    J = np.zeros(2)
+    for ua, pa in zip([a, b], [0.25, 0.75], strict=True):
+        for ub, pb in zip([b, a], [0.6, 0.4], strict=True):
+            J += pa * pb * so.simulate(two_region, so.OpenLoopSchedule(times=t, u1=ua, u2=ub),
+                                       x1, x2).payoffs
+    assert audit.payoffs == pytest.approx(J, abs=1e-12)
+    r1 = audit.responses[0]
+    grid = np.union1d(r1.times, t)
+
+    def on(times, u):  # piecewise-constant controls on the intervals of ``grid``
+        return u[np.searchsorted(times, grid[:-1], side="right") - 1]
+
+    dev = [so.simulate(two_region, so.OpenLoopSchedule(times=grid, u1=on(r1.times, r1.controls),
+                                                       u2=on(t, ub)), x1, x2).payoffs[0]
+           for ub in (b, a)]
+    assert audit.best_deviations[0] == pytest.approx(0.6 * dev[0] + 0.4 * dev[1], abs=1e-12)
+    assert np.all(audit.gains > 0)
+
+
 def test_four_region_agrees_with_the_projects_best_response():
     game = so.get_case("four-region", alpha=1.0)
     X1, X2 = so.sample_states(4, 2, seed=1)
