@@ -251,12 +251,13 @@ def _start_lengths(T: float, N: int, times: np.ndarray, h_max: float) -> np.ndar
     for _ in range(N - K):
         n[int(np.argmax(d / n))] += 1
     h = np.repeat(d / n, n)
-    return np.minimum(h, h_max) if np.all(d / n <= h_max) else np.full(N, T / N)
+    return h if np.all(d / n <= h_max) else np.full(N, T / N)
 
 
 def _starts(game: SwarmGame, nlp: ShootingNLP, given: list[tuple[str, np.ndarray, np.ndarray]],
-            opts: AuditOptions, player: int) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """``(label, h (N,), U (N, E))`` for every start."""
+            opts: AuditOptions, player: int, given_only: bool = False
+            ) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """``(label, h (N,), U (N, E))`` for every start (only the given ones if ``given_only``)."""
     T, N, E = game.horizon, opts.n_intervals, game.n_edges
     lo, hi = game.graph.u_min_array, game.graph.u_max_array
     uniform = np.full(N, T / N)
@@ -266,6 +267,8 @@ def _starts(game: SwarmGame, nlp: ShootingNLP, given: list[tuple[str, np.ndarray
         grid = np.concatenate([[0.0], np.cumsum(h)])
         grid[-1] = times[-1]
         out.append((label, h, _on_grid(times, u, grid)))
+    if given_only:
+        return out
     for label, level in (("u_min", lo), ("u_max", hi), ("midpoint", 0.5 * (lo + hi))):
         out.append((label, uniform, np.tile(level, (N, 1))))
     rng = np.random.default_rng([opts.seed, player])
@@ -354,8 +357,7 @@ def _search(game: SwarmGame, player: int, x0: np.ndarray, Y: np.ndarray, w: np.n
         phase1.append((v1, label, Us))
     if opts.refine > 0:
         free = shooting_nlp(game, free_times=True, **common_nlp)
-        warm = [(label, h, U) for label, h, U in _starts(game, free, given, opts, player)
-                [:len(given)]]
+        warm = _starts(game, free, given, opts, player, given_only=True)
         kept: list[float] = []
         for v1, label, Us in sorted((r for r in phase1 if math.isfinite(r[0])),
                                     key=lambda r: -r[0]):
