@@ -14,6 +14,7 @@ from swarmocp import (
     OpenLoopSchedule,
     Status,
     SwarmGame,
+    best_response,
     get_case,
     nash_gap,
     sample_states,
@@ -506,11 +507,11 @@ def test_certificate_fields_and_candidate_records():
     from swarmocp.groundtruth._shooting import initial_guess, shoot
 
     game = get_case("two-region")
-    r = solve_open_loop(game, [0.3, 0.7], [0.6, 0.4])
+    r = solve_open_loop(game, [0.3, 0.7], [0.6, 0.4], prove=False)
     assert r.certificate == "searched" and np.isnan(r.nash_gap_bound)
     assert all(a.certificate == "searched" for a in r.alternatives)
     fail = solve_open_loop(game, [0.3, 0.7], [0.6, 0.4], certify=False, guesses="hold",
-                           pmp_max_iter=0)
+                           pmp_max_iter=0, prove=False)
     assert fail.certificate == ("searched" if fail.success else "none")
     s1, s2 = initial_guess(game, np.array([0.3, 0.7]), np.array([0.6, 0.4]), "gradient")
     out = shoot(game, np.array([0.3, 0.7]), np.array([0.6, 0.4]), s1, s2, max_iter=1)
@@ -551,3 +552,39 @@ def test_pair_schedule_merges_both_grids():
     np.testing.assert_array_equal(s.times, [0.0, 0.5, 1.0, 2.0])
     np.testing.assert_array_equal(s.u1[:, 0], [0.0, 0.0, 1.0])
     np.testing.assert_array_equal(s.u2[:, 0], [1.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("case,alpha", [("two-region", 1.0), ("four-region", 1.0),
+                                        ("four-region", 0.5)])
+def test_certificates_are_proved_where_the_payoff_is_convex(case, alpha):
+    """alpha <= 1 and M <= 4: every certified state carries a proved bound <= tol, and the
+    bound is >= the searched gap (the search is a lower bound, the proof an upper one)."""
+    game = get_case(case, alpha=alpha)
+    x1, x2 = sample_states(game.n_vertices, 3, seed=17)
+    for k in range(3):
+        r = solve_open_loop(game, x1[k], x2[k])
+        assert r.success
+        assert r.certificate == "proved", r.diagnostics.get("proof")
+        assert r.nash_gap - 1e-12 <= r.nash_gap_bound <= 1e-5
+        proof = r.diagnostics["proof"]
+        assert proof["seconds"] > 0 and len(proof["upper"]) == 2
+        # each player's proved best-response bound is above what the search found
+        for i, (x0, y) in enumerate([(x1[k], r.x2[-1]), (x2[k], r.x1[-1])]):
+            br = best_response(game, i + 1, x0, y)
+            assert proof["upper"][i] >= br.payoff - 1e-12
+
+
+def test_proof_is_skipped_where_convexity_is_not_known():
+    game = get_case("four-region", alpha=20.0)
+    x1, x2 = sample_states(4, 1, seed=17)
+    r = solve_open_loop(game, x1[0], x2[0])
+    assert r.success and r.certificate == "searched" and np.isnan(r.nash_gap_bound)
+    assert "proof" not in r.diagnostics
+    ten = get_case("ten-region")
+    x1, x2 = sample_states(10, 1, seed=17)
+    r = solve_open_loop(ten, x1[0], x2[0])  # M > 4: not proved unless asked
+    assert r.success and r.certificate == "searched"
+    from swarmocp.groundtruth import SolveOptions
+
+    with pytest.raises(ValueError, match="`prove` must be"):
+        SolveOptions(prove="yes")

@@ -23,6 +23,7 @@ The public surface is re-exported here and from :mod:`swarmocp`.
 """
 
 from ._bestresponse import BestResponse, BestResponseOptions, NashGap, best_response, nash_gap
+from ._bound import BoundResult, best_response_bound
 from ._candidate import CANDIDATE_MESSAGES, Candidate, CandidateStatus
 from ._iteration import ITERATION_MESSAGES, IterationStatus
 from ._options import CasadiOptions, CollocationOptions, SolveOptions
@@ -36,6 +37,7 @@ __all__ = [
     "STATUS_MESSAGES",
     "BestResponse",
     "BestResponseOptions",
+    "BoundResult",
     "Candidate",
     "CandidateStatus",
     "CasadiOptions",
@@ -46,6 +48,7 @@ __all__ = [
     "SolveOptions",
     "Status",
     "best_response",
+    "best_response_bound",
     "nash_gap",
     "restart_guesses",
     "solve_open_loop",

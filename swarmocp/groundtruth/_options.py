@@ -33,6 +33,9 @@ DEFAULT_RESTARTS = 40
 
 #: The keyword names of the sub-records in ``solve_open_loop(**fields)`` (and in the option
 #: dicts the CLI and the dataset files store).
+#: ``prove=None`` proves certificates of games with at most this many vertices.
+PROVE_AUTO_MAX_VERTICES = 4
+
 _ALIASES = {"br_options": "best_response", "casadi_options": "casadi",
             "bvp_options": "collocation"}
 
@@ -73,6 +76,15 @@ class SolveOptions:
         Method ``"casadi"`` settings (keyword ``casadi_options``).
     collocation : CollocationOptions
         Method ``"solve_bvp"`` settings (keyword ``bvp_options``).
+    prove : bool or None, default None
+        Try to *prove* the certificate (an upper bound on the Nash gap by outer
+        polytopes of the reachable sets, :mod:`._bound`, valid where the payoff is
+        convex: ``alpha <= 1``; above it only a vertex range test can prove it, which
+        holds for short horizons). None: when ``alpha <= 1`` and
+        ``M <= PROVE_AUTO_MAX_VERTICES`` (the bound's cost grows quickly with the
+        dimension, docs/certificates.md).
+    prove_max_seconds : float, default 20.0
+        Time budget of the bound per player.
 
     The sub-records also accept a dict of their fields (converted at construction).
     """
@@ -90,9 +102,14 @@ class SolveOptions:
     best_response: BestResponseOptions = field(default_factory=BestResponseOptions)
     casadi: CasadiOptions = field(default_factory=CasadiOptions)
     collocation: CollocationOptions = field(default_factory=CollocationOptions)
+    prove: bool | None = None
+    prove_max_seconds: float = 20.0
 
     def __post_init__(self) -> None:
         check_positive("tol", self.tol)
+        if self.prove is not None:
+            check_bool("prove", self.prove)
+        check_positive("prove_max_seconds", self.prove_max_seconds)
         raw = self.guesses
         guesses = (raw,) if isinstance(raw, str | OpenLoopSchedule) else raw
         try:
@@ -115,6 +132,12 @@ class SolveOptions:
                            coerce_record(BestResponseOptions, self.best_response, "br_options"))
         object.__setattr__(self, "casadi", CasadiOptions.coerce(self.casadi))
         object.__setattr__(self, "collocation", CollocationOptions.coerce(self.collocation))
+
+    def prove_for(self, game: SwarmGame) -> bool:
+        """Whether a solve of ``game`` tries to prove its certificate (``prove`` resolved)."""
+        if self.prove is not None:
+            return bool(self.prove)
+        return game.n_vertices <= PROVE_AUTO_MAX_VERTICES and game.alpha <= 1.0
 
     def restarts_for(self, method: str) -> int:
         """``restarts``, or its default for ``method`` when None."""

@@ -48,6 +48,7 @@ from ..game import SwarmGame
 from ..policy import OpenLoopSchedule
 from ..simulate import costates, simulate
 from ._bestresponse import BestResponseOptions, nash_gap
+from ._bound import best_response_bound
 from ._candidate import CandidateRecord
 from ._iteration import IterationStatus, iterate_best_responses
 from ._options import DEFAULT_RESTARTS, SolveOptions
@@ -182,6 +183,7 @@ class SolveDiagnostics:
     equilibria_payoffs: list[list[float]] | None = None
     selected: str | None = None
     resimulation_error: float | None = None
+    proof: dict[str, Any] | None = None
 
     def replace(self, **changes: Any) -> SolveDiagnostics:
         return dataclasses.replace(self, **changes)
@@ -227,6 +229,37 @@ def _failure(status: Status, detail: str, t0: float, diagnostics: SolveDiagnosti
                           wall_time=time.perf_counter() - t0, **fields)
 
 
+def _prove(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
+           opponents: tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
+           J: np.ndarray, opts: SolveOptions) -> tuple[float, str, dict[str, Any] | None]:
+    """The proved Nash-gap bound of a certified pair: ``(bound, certificate, record)``.
+
+    ``opponents[i]`` is ``(Y, w)``, the final states (and probabilities) player ``i+1``
+    faces. Each player's best response is bounded by :func:`best_response_bound`; the
+    bound is ``max_i (upper_i - J_i)`` and the certificate ``"proved"`` when it is at
+    most ``tol``. A reachable point that beats ``J_i`` by more than ``tol`` (found by the
+    proof's cuts) is reported in the record; the caller decides.
+    """
+    if not opts.prove_for(game):
+        return float("nan"), "searched", None
+    t0 = time.perf_counter()
+    uppers, lowers, reasons, cuts = [], [], [], []
+    for x0, (Y, w), Ji in zip((x1_0, x2_0), opponents, J, strict=True):
+        b = best_response_bound(game, x0, Y, weights=w, lower=float(Ji), tol=opts.tol,
+                                max_seconds=opts.prove_max_seconds)
+        uppers.append(b.upper)
+        lowers.append(b.lower)
+        reasons.append(b.reason)
+        cuts.append(b.n_cuts)
+    bound = float(np.max(np.asarray(uppers) - J))
+    record = {"seconds": time.perf_counter() - t0, "upper": uppers, "lower": lowers,
+              "cuts": cuts, "reasons": reasons,
+              "deviation_found": float(np.max(np.asarray(lowers) - J))}
+    if not np.isfinite(bound):
+        return float("nan"), "searched", record
+    return bound, ("proved" if bound <= opts.tol else "searched"), record
+
+
 def _pure_result(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy,
                  s2: Strategy, gains: np.ndarray, detail: str, opts: SolveOptions, t0: float,
                  diagnostics: SolveDiagnostics, status: Status,
@@ -248,8 +281,17 @@ def _pure_result(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strate
     if not (diff <= RESIMULATION_ATOL and np.all(np.isfinite(J))):
         return _failure(Status.NUMERICAL_ERROR, f"re-simulation differs by {diff:.2e}", t0,
                         diagnostics, **common)
+    one = np.ones(1)
+    bound, certificate, proof = _prove(game, x1_0, x2_0, ((s2.final[None, :], one),
+                                                          (s1.final[None, :], one)), J, opts)
+    diagnostics = diagnostics.replace(proof=proof)
+    if proof is not None and proof["deviation_found"] > opts.tol:
+        return _failure(Status.NOT_CERTIFIED, f"the proof's cuts reached a deviation gaining "
+                        f"{proof['deviation_found']:.2e} ({detail})", t0, diagnostics,
+                        **{**common, "equilibrium": "none",
+                           "nash_gap": max(gap, proof["deviation_found"])})
     return OpenLoopResult(success=True, status=status, message=f"{STATUS_MESSAGES[status]}: "
-                          f"{detail}", certificate="searched",
+                          f"{detail}", certificate=certificate, nash_gap_bound=bound,
                           diagnostics=diagnostics.to_dict(),
                           wall_time=time.perf_counter() - t0, **common)
 
@@ -285,9 +327,17 @@ def _mixed_result(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, eq: _Equi
     if not diff <= RESIMULATION_ATOL:
         return _failure(Status.NUMERICAL_ERROR, f"re-simulation differs by {diff:.2e}", t0,
                         diagnostics, equilibrium="none", **common)
+    Y1 = np.stack([s.final for s in S1])  # what player 2 faces
+    Y2 = np.stack([s.final for s in S2])
+    bound, certificate, proof = _prove(game, x1_0, x2_0, ((Y2, q), (Y1, p)), E, opts)
+    diagnostics = diagnostics.replace(proof=proof)
+    if proof is not None and proof["deviation_found"] > opts.tol:
+        return _failure(Status.NOT_CERTIFIED, f"the proof's cuts reached a deviation gaining "
+                        f"{proof['deviation_found']:.2e} ({eq.detail})", t0, diagnostics,
+                        equilibrium="none", **common)
     msg = f"{STATUS_MESSAGES[Status.CERTIFIED_MIXED]}: {eq.detail}"
     return OpenLoopResult(success=True, status=Status.CERTIFIED_MIXED, message=msg,
-                          equilibrium="mixed", certificate="searched",
+                          equilibrium="mixed", certificate=certificate, nash_gap_bound=bound,
                           diagnostics=diagnostics.to_dict(),
                           wall_time=time.perf_counter() - t0, **common)
 
