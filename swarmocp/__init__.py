@@ -6,8 +6,7 @@ its CasADi symbolic layer (:func:`symbolic`), policies and exact simulation
 :mod:`pinn` and the Nash double-DQN in :mod:`nashq`.
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
+from ._version import __version__
 from .algebra import GameAlgebra, NumpyOps
 from .cases import CASES, get_case, load_game
 from .game import SwarmGame
@@ -25,11 +24,6 @@ from .policy import CombinedPolicy, FeedbackPolicy, OpenLoopSchedule, Policy
 from .simulate import Trajectory, costates, propagate, simulate
 from .states import sample_states, validate_density
 from .symbolic import SymbolicModel, symbolic
-
-try:
-    __version__ = version("swarmocp")
-except PackageNotFoundError:  # running from a source tree without installation
-    __version__ = "0+unknown"
 
 __all__ = [
     "CASES",

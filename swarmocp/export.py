@@ -59,7 +59,7 @@ def export_model(game: SwarmGame, out_dir: str | Path) -> dict[str, object]:
     prefix = base + "_"
     cname = f"{base}_model"
     prefixed = build_functions(game, prefix)
-    from . import __version__
+    from ._version import __version__
 
     manifest: dict[str, object] = {"version": MANIFEST_VERSION, "swarmocp_version": __version__,
                                    "game": game.name, "c_source": f"{cname}.c",

@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
         "wall_time_s": time.perf_counter() - t0,
     }
     if args.json:
-        from .. import __version__
+        from .._version import __version__
 
         print_json({"version": __version__, "schema": JSON_SCHEMA, "dataset": str(path),
                     "game": game.name,

@@ -87,7 +87,7 @@ def _mixed_support(result: Any) -> list[dict[str, Any]]:
 def result_to_json(result: Any, *, game: Any = None, x1: Any = None, x2: Any = None,
                    inputs: dict[str, Any] | None = None) -> dict[str, Any]:
     """The JSON object printed by ``swarmocp solve --json`` (docs/outputs.md)."""
-    from .. import __version__
+    from .._version import __version__
 
     sched = result.schedule
     out: dict[str, Any] = {

@@ -474,7 +474,7 @@ def generate_dataset(
     options = check_solver_options(game, options or {})
     workers = workers or os.cpu_count() or 1
 
-    from .. import __version__
+    from .._version import __version__
 
     meta = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION,
             "swarmocp_version": __version__, "game_toml": game.to_toml(), "game_name": game.name,

@@ -173,7 +173,7 @@ def _validate(ds: GroundTruthDataset, label: str, methods: dict[str, Policy], ou
               dt, n_states, n_gap, n_figure_states, n_guided, guided_method,
               temperature_methods, temperature_alpha, open_loop_replay, budgets,
               progress) -> dict[str, Any]:
-    from .. import __version__
+    from .._version import __version__
     from ..groundtruth import solve_open_loop
 
     t_start = time.perf_counter()
