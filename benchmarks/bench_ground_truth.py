@@ -18,11 +18,15 @@ For each preset and temperature, ``--n`` Dirichlet(1) initial states (seed 0,
 Per row: PMP convergence rate, certified rate (Nash gap <= tol), pure and
 mixed rates, failure statuses, mean payoffs over certified states, median and
 max wall time per solve (and median CPU time, robust to other jobs on the
-machine), and the median-time ratio to ``solve_bvp``. Every
+machine), and the median-time ratio to ``solve_bvp``; then the same median
+without the proved bound (``-proof``, the solve itself) and its ratio, the
+fraction of certified states whose certificate is ``proved`` and the bound's
+median cost (``proof s``; the solver proves where the payoff is convex,
+``alpha <= 1``, and ``M <= 4``). Every
 per-state record is appended to a JSONL journal, so an interrupted run resumes
 where it stopped (``--journal``); the summary goes to ``--out`` (JSON) and a
 table to stdout. Every solve starts with empty result memos
-(:func:`swarmocp.bestresponse.clear_memo`), so that a variant run after another
+(:func:`swarmocp.groundtruth._bestresponse.clear_memo`), so that a variant run after another
 on the same state does not reuse its exact sweeps (the per-game pattern tables
 are kept: they are built once per game, as in any long run).
 
@@ -63,7 +67,8 @@ VARIANTS = {
     "shooting-no-restarts": {"method": "shooting", "restarts": 0},
     "casadi": {"method": "casadi"},
     "casadi-no-cert": {"method": "casadi", "certify": False},
-    "solve_bvp": {"method": "solve_bvp", "certify": False},
+    # the paper's method as it stands: its PMP candidate, judged, never proved
+    "solve_bvp": {"method": "solve_bvp", "certify": False, "prove": False},
     "solve_bvp+cert": {"method": "solve_bvp"},
 }
 
@@ -118,6 +123,9 @@ def _record(case: str, alpha: float, i: int, variant: str, x1: np.ndarray, x2: n
             "casadi_converged": any(c.get("casadi_converged", False)
                                     for c in r.diagnostics.get("candidates", [])),
             "n_equilibria": int(r.diagnostics.get("n_equilibria", int(r.success))),
+            "certificate": r.certificate, "nash_gap_bound": float(r.nash_gap_bound),
+            # seconds of the proved bound inside wall_time (0 where no proof was tried)
+            "proof_time": float((r.diagnostics.get("proof") or {}).get("seconds", 0.0)),
             "resimulation_error": resim, "message": r.message}
     if audit is not None and r.success:
         rec["audit"] = _audit(game, x1, x2, r, audit)
@@ -145,6 +153,18 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "median_time": float(np.median(times)),
         "max_time": float(np.max(times)),
         "median_time_certified": float(np.median(ctimes)),
+        # the solve without the proved bound, and the bound's own cost where it ran
+        "median_time_without_proof": float(np.median(
+            [r["wall_time"] - r.get("proof_time", 0.0) for r in rows])),
+        "proved": sum(r.get("certificate") == "proved" for r in cert) / max(len(cert), 1),
+        "proved_of_pure": (sum(r.get("certificate") == "proved" for r in cert
+                               if r["equilibrium"] == "pure")
+                           / max(sum(r["equilibrium"] == "pure" for r in cert), 1)),
+        "max_proved_bound": max([r["nash_gap_bound"] for r in cert
+                                 if r.get("certificate") == "proved"], default=float("nan")),
+        "median_proof_time": float(np.median([r["proof_time"] for r in cert
+                                              if r.get("proof_time", 0.0) > 0]
+                                             or [float("nan")])),
         # CPU seconds of this process: robust to other jobs sharing the machine
         "median_cpu_time": float(np.nanmedian([r.get("cpu_time", np.nan) for r in rows])),
         "max_resimulation_error": max(resim) if resim else float("nan"),
@@ -156,6 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cases", default="two-region,four-region,ten-region")
     p.add_argument("--alphas", default="1,20")
     p.add_argument("--n", type=int, default=150, help="states per (case, alpha)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the initial states")
     p.add_argument("--bvp-n", type=int, default=None,
                    help="states per (case, alpha) for the solve_bvp variants (default --n)")
     p.add_argument("--variants", default="shooting,solve_bvp,solve_bvp+cert")
@@ -189,12 +210,14 @@ def main(argv: list[str] | None = None) -> int:
         for line in journal.read_text().splitlines():
             if line.strip():
                 r = json.loads(line)
+                if "certificate" not in r:  # written before certificates had kinds
+                    continue
                 done[(r["case"], r["alpha"], r["index"], r["variant"])] = r
     bvp_options = {"max_nodes": args.bvp_max_nodes}
     jobs = []
     for case in cases:
         M = get_case(case).n_vertices
-        X1, X2 = sample_states(M, args.n, seed=0)
+        X1, X2 = sample_states(M, args.n, seed=args.seed)
         for alpha in alphas:
             # interleaved (every variant on state i, then on state i + 1), so that a change
             # in the machine's load during the run affects all variants alike
@@ -225,10 +248,12 @@ def main(argv: list[str] | None = None) -> int:
                 bar.set_postfix_str(f"{case} a={alpha:g} {v}")
     if bar is not None:
         bar.close()
-    summary: dict[str, Any] = {"n": args.n, "bvp_n": args.bvp_n, "rows": []}
+    summary: dict[str, Any] = {"n": args.n, "bvp_n": args.bvp_n, "seed": args.seed,
+                               "rows": []}
     header = (f"{'case':<12} {'alpha':>5} {'method':<20} {'n':>4} {'PMP':>6} {'cert':>6} "
               f"{'pure':>6} {'mixed':>6} {'J1':>8} {'J2':>8} {'med s':>7} {'max s':>7} "
-              f"{'ratio':>6} {'cpu s':>6}  failures")
+              f"{'ratio':>6} {'cpu s':>6} {'-proof':>7} {'ratio':>6} {'proved':>6} "
+              f"{'proof s':>7}  failures")
     print(header)
     print("-" * len(header))
     for case in cases:
@@ -244,16 +269,18 @@ def main(argv: list[str] | None = None) -> int:
             ref = stats.get("solve_bvp", {}).get("median_time")
             for v, s in stats.items():
                 ratio = s["median_time"] / ref if ref else float("nan")
+                ratio_np = s["median_time_without_proof"] / ref if ref else float("nan")
                 s.update({"case": case, "alpha": alpha, "variant": v, "ratio_to_solve_bvp":
-                          ratio})
+                          ratio, "ratio_without_proof_to_solve_bvp": ratio_np})
                 summary["rows"].append(s)
                 fails = {k: c for k, c in s["statuses"].items() if not k.startswith("CERTIFIED")}
                 J = s["mean_payoffs_certified"]
                 print(f"{case:<12} {alpha:>5g} {v:<20} {s['n']:>4} {s['pmp_converged']:>6.1%} "
                       f"{s['certified']:>6.1%} {s['pure']:>6.1%} {s['mixed']:>6.1%} "
                       f"{J[0]:>8.4f} {J[1]:>8.4f} {s['median_time']:>7.3f} "
-                      f"{s['max_time']:>7.2f} {ratio:>6.2f} {s['median_cpu_time']:>6.3f}  "
-                      f"{fails or ''}")
+                      f"{s['max_time']:>7.2f} {ratio:>6.2f} {s['median_cpu_time']:>6.3f} "
+                      f"{s['median_time_without_proof']:>7.3f} {ratio_np:>6.2f} "
+                      f"{s['proved']:>6.1%} {s['median_proof_time']:>7.3f}  {fails or ''}")
     audited = [s for s in summary["rows"] if "audit" in s]
     if audited:
         print(f"\nindependent audit (swarmocp.audit; beaten: gain > reported Nash gap + "
