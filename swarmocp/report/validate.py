@@ -147,6 +147,9 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
     label = (ds.path or "<memory>") if isinstance(dataset, GroundTruthDataset) else str(dataset)
     if not np.any(ds.done & ds.certified):
         raise ValueError(f"the dataset {label} has no certified samples to validate against")
+    if not methods and not open_loop_replay:
+        raise ValueError("no method to validate: pass at least one (--pinn, --nashq, or "
+                         "--open-loop / open_loop_replay=True)")
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {str(out)!r} exists and is not a directory")
