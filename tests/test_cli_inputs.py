@@ -70,6 +70,8 @@ def test_typo_in_options_is_refused_before_any_work(tmp_path, capsys):
      "--out '{tmp}/file/report': '{tmp}/file' is not a directory"),
     (["export", "--case", "two-region", "--out", "{tmp}/file"],
      "--out '{tmp}/file' exists and is not a directory"),
+    (["reproduce", "--out", "{tmp}/file/x"], "--out '{tmp}/file/x': '{tmp}/file' is not a "
+     "directory"),
 ])
 def test_unwritable_output_paths_are_refused_before_work(argv, pattern, tmp_path, capsys,
                                                          no_solver):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .common import print_json
+from .common import check_output_dir, positive_int, print_json
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -22,7 +22,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="the paper's sizes (hours on a CPU)")
     p.set_defaults(mode="quick")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("--workers", type=int, help="dataset worker processes (default: all cores)")
+    p.add_argument("--workers", type=positive_int,
+                   help="dataset worker processes (default: all cores)")
     p.add_argument("--only", nargs="+", metavar="KEY",
                    help="only these studies (two-region, four-region, four-region-alpha0.5, "
                    "ten-region)")
@@ -33,6 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..reproduce import reproduce
 
+    check_output_dir(args.out, "--out")
     try:
         index = reproduce(args.out, mode=args.mode, workers=args.workers, only=args.only)
     except KeyboardInterrupt:
