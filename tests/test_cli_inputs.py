@@ -70,6 +70,10 @@ def test_typo_in_options_is_refused_before_any_work(tmp_path, capsys):
      "--out '{tmp}/file/report': '{tmp}/file' is not a directory"),
     (["export", "--case", "two-region", "--out", "{tmp}/file"],
      "--out '{tmp}/file' exists and is not a directory"),
+    (["validate", "--data", "{tmp}/d.h5", "--out", "{tmp}/r"],
+     "give at least one method to validate: --pinn MODEL, --nashq MODEL or --open-loop"),
+    (["validate", "--data", "{tmp}/missing.h5", "--open-loop", "--out", "{tmp}/r"],
+     "--data '{tmp}/missing.h5': no such file"),
     (["reproduce", "--out", "{tmp}/file/x"], "--out '{tmp}/file/x': '{tmp}/file' is not a "
      "directory"),
 ])

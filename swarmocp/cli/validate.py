@@ -68,6 +68,9 @@ def load_methods(pinn: str | None, nashq: str | None) -> dict:
 def _check_inputs(args: argparse.Namespace) -> None:
     """Every path checked before anything is loaded or computed."""
     check_output_dir(args.out, "--out")
+    if not (args.pinn or args.nashq or args.open_loop):
+        raise CLIError("give at least one method to validate: --pinn MODEL, --nashq MODEL or "
+                       "--open-loop")
     if not Path(args.data).is_file():
         raise CLIError(f"--data {args.data!r}: no such file")
     if args.pinn is not None and not Path(args.pinn).is_file():
