@@ -11,7 +11,8 @@ Conventions, the same in every figure (Figs. 2, 4-8 and the extra studies):
 * **Line style = source.** Solid (or filled bars) is the certified open-loop
   ground truth, or the only thing drawn; dashed (or dashed bar outlines) is a
   method (PINN, Nash-DQN, ...) when it is overlaid on the ground truth
-  (:func:`overlay_figure`). In Fig. 2 several methods are told apart by line
+  (:func:`overlay_figure`; the ground truth is then wide and pale, so that a
+  method that follows it stays visible on top). In Fig. 2 several methods are told apart by line
   style too (:data:`METHOD_STYLES`).
 * **States are named one way.** The states of a figure are numbered 1, 2, ...
   in the order shown, "state k", with the 0-based dataset index in parentheses
@@ -134,13 +135,14 @@ def _per_state(times, x1, x2) -> tuple[list[np.ndarray], list[np.ndarray], list[
     return ts, x1, x2
 
 
-def _draw_densities(axes: np.ndarray, times, x1, x2, ls: str, lw: float) -> None:
+def _draw_densities(axes: np.ndarray, times, x1, x2, ls: str, lw: float,
+                    alpha: float = 1.0) -> None:
     ts, x1, x2 = _per_state(times, x1, x2)
     for s, (t, a, b) in enumerate(zip(ts, x1, x2, strict=True)):
         for v in range(a.shape[1]):
             ax = axes[s, v]
-            ax.plot(t, a[:, v], color=SWARM_COLORS[0], ls=ls, lw=lw)
-            ax.plot(t, b[:, v], color=SWARM_COLORS[1], ls=ls, lw=lw)
+            ax.plot(t, a[:, v], color=SWARM_COLORS[0], ls=ls, lw=lw, alpha=alpha)
+            ax.plot(t, b[:, v], color=SWARM_COLORS[1], ls=ls, lw=lw, alpha=alpha)
 
 
 def _finish_densities(fig: plt.Figure, axes: np.ndarray, ids: list[int | None], title: str,
@@ -193,7 +195,7 @@ def overlay_figure(gt_times: np.ndarray, gt_x1: np.ndarray, gt_x2: np.ndarray,
                    ground_truth_label: str = GROUND_TRUTH_LABEL) -> Path:
     """A method's closed-loop densities over the ground-truth equilibrium, same axes.
 
-    Solid = ground truth (``gt_*``, ``(S, K+1, M)`` on ``gt_times``), dashed = the
+    Solid (wide, pale) = ground truth (``gt_*``, ``(S, K+1, M)`` on ``gt_times``), dashed = the
     method (``(S, L+1, M)`` on ``times``); colour = swarm; one panel per state and region.
     Either set may also be per-state lists (times of each state, ``(K_s+1, M)`` densities).
     """
@@ -204,11 +206,13 @@ def overlay_figure(gt_times: np.ndarray, gt_x1: np.ndarray, gt_x2: np.ndarray,
         raise ValueError(f"ground truth has {len(g)} states of {g[0].shape[1]} regions, the "
                          f"method {S} of {M}")
     fig, axes = _density_axes(S, M)
-    _draw_densities(axes, gt_times, gt_x1, gt_x2, "-", 1.8)
+    # Ground truth wide and pale, so that a method on top of it stays visible.
+    _draw_densities(axes, gt_times, gt_x1, gt_x2, "-", 3.2, alpha=0.45)
     _draw_densities(axes, times, x1, x2, "--", 1.4)
     handles = [Line2D([], [], color=SWARM_COLORS[i], lw=1.8, label=SWARM_LABELS[i])
                for i in range(2)]
-    handles += [Line2D([], [], color="0.3", lw=1.8, label=f"{ground_truth_label} (solid)"),
+    handles += [Line2D([], [], color="0.3", lw=3.2, alpha=0.45,
+                       label=f"{ground_truth_label} (solid)"),
                 Line2D([], [], color="0.3", lw=1.4, ls="--", label=f"{method} (dashed)")]
     return _finish_densities(fig, axes, _ids(state_ids, S),
                              f"{case}: {method} closed loop vs {ground_truth_label}", handles,
