@@ -219,7 +219,7 @@ def test_cli_audit_json_and_bad_input(tmp_path, capsys):
     rc = main(["audit", str(path), "-n", "3", "--json", "--starts", "1", "--intervals", "10"])
     out = json.loads(capsys.readouterr().out)
     assert rc == 0
-    assert {"version", "schema", "dataset", "game", "options", "samples", "skipped",
+    assert {"version", "swarmocp_version", "dataset", "game", "options", "samples", "skipped",
             "summary"} <= set(out)
     assert len(out["samples"]) + len(out["skipped"]) == 3
     for s in out["samples"]:

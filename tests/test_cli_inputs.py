@@ -101,6 +101,25 @@ def test_training_output_checks_for_train_pinn(tmp_path):
         check_training_outputs(argparse.Namespace(**{**vars(ok), "steps": 0}))
 
 
+def test_train_pinn_refuses_bad_outputs_before_training(tmp_path, capsys, monkeypatch):
+    """`train-pinn --out /missing/dir/m.pt` and `--steps 0` exit 2 before any training."""
+    pytest.importorskip("torch")
+    import pinn
+
+    def no_training(*a, **k):
+        raise AssertionError("training started")
+
+    monkeypatch.setattr(pinn, "train", no_training)
+    for extra, pattern in ((["--out", str(tmp_path / "missing" / "m.pt")], "--out"),
+                           (["--out", str(tmp_path / "m.pt"), "--steps", "0"],
+                            "--steps must be an integer >= 1; got 0")):
+        assert main(["train-pinn", "--case", "two-region", *extra]) == 2
+        err = capsys.readouterr().err
+        _one_line(err)
+        assert pattern in err
+    assert not (tmp_path / "m.pt").exists()
+
+
 def test_non_identifier_game_name_is_refused_and_leaves_no_directory(tmp_path, capsys):
     game = tmp_path / "g.toml"
     game.write_text('name = "2-fast"\n[graph]\nvertices = 2\nedges = [[1, 2], [2, 1]]\n')

@@ -113,7 +113,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         from .._version import __version__
 
-        print_json({"version": __version__, "schema": JSON_SCHEMA, "dataset": str(path),
+        print_json({"version": JSON_SCHEMA, "swarmocp_version": __version__,
+                    "dataset": str(path),
                     "game": game.name,
                     "options": {"starts": opts.starts, "intervals": opts.n_intervals,
                                 "seed": opts.seed, "refine": opts.refine},

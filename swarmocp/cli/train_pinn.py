@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import argparse
 
-from .common import add_game_options, game_from_args, print_json, require_torch
+from .common import (
+    add_game_options,
+    check_training_outputs,
+    game_from_args,
+    print_json,
+    require_torch,
+)
 
 #: ``--threads`` help (the rule is :func:`swarmocp._torch.auto_threads`; kept here so that
 #: building the parser does not import torch).
@@ -74,6 +80,7 @@ def _seeds(text: str) -> list[int]:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_training_outputs(args)  # writable --out/--checkpoint/--log, --steps >= 1: before work
     require_torch("train-pinn", "pinn")
     from pinn import load_config, supervision_from_dataset, train
     from swarmocp._torch import apply_threads
