@@ -93,10 +93,16 @@ def _blocks(m: dict[str, Any]) -> list[tuple[str, Any]]:
         B.append(("image", (figs["fig2"], f"{case}: |V_NN(z0,0) − V_i| per player")))
     B.append(("h2", "Figs. 4-5: densities over time"))
     st = m.get("figure_states", {})
-    B.append(("text", f"Initial states (dataset indices {st.get('indices')})."))
+    idx = st.get("indices") or []
+    B.append(("text", f"States 1-{len(idx)} (the same in every figure) are dataset indices "
+                      f"{', '.join(map(str, idx))}."))
     for key, fn in figs.items():
         if key.startswith("densities/"):
             B.append(("image", (fn, f"{case}: densities, {key.split('/', 1)[1]}")))
+    for key, fn in figs.items():
+        if key.startswith("overlay/"):
+            B.append(("image", (fn, f"{case}: {key.split('/', 1)[1]} (dashed) over the "
+                                    "certified open-loop Nash (solid)")))
     B.append(("h2", "Figs. 6 and 8: final distributions"))
     B.append(("text", "▲ marks the regions where a swarm holds more mass than the other."))
     for key, fn in figs.items():

@@ -266,17 +266,23 @@ def _validate(ds: GroundTruthDataset, label: str, methods: dict[str, Policy], ou
         tr = ev.trajectory
         key = name.lower().replace(" ", "-")
         figures.density_figure(tr.times, tr.x1[sel], tr.x2[sel], game.name, name,
-                               out / f"fig4-5_densities_{key}.png")
+                               out / f"fig4-5_densities_{key}.png", state_ids=fig_idx)
+        figures.overlay_figure(ds.t, ds.x1[fig_idx], ds.x2[fig_idx], tr.times, tr.x1[sel],
+                               tr.x2[sel], game.name, name, out / f"fig4-5_overlay_{key}.png",
+                               state_ids=fig_idx)
         figures.final_distribution_figure(tr.x1[sel, -1], tr.x2[sel, -1], game.name, name,
-                                          out / f"fig6-8_final_{key}.png")
+                                          out / f"fig6-8_final_{key}.png", state_ids=fig_idx,
+                                          reference=(ds.x1[fig_idx, -1], ds.x2[fig_idx, -1]))
         metrics["figures"][f"densities/{name}"] = f"fig4-5_densities_{key}.png"
+        metrics["figures"][f"overlay/{name}"] = f"fig4-5_overlay_{key}.png"
         metrics["figures"][f"final/{name}"] = f"fig6-8_final_{key}.png"
     # Ground truth's own figures (the certified open-loop equilibria on the stored grid).
     figures.density_figure(ds.t, ds.x1[fig_idx], ds.x2[fig_idx], game.name,
-                           "certified open-loop Nash", out / "fig4-5_densities_ground-truth.png")
+                           "certified open-loop Nash", out / "fig4-5_densities_ground-truth.png",
+                           state_ids=fig_idx)
     figures.final_distribution_figure(ds.x1[fig_idx, -1], ds.x2[fig_idx, -1], game.name,
                                       "certified open-loop Nash",
-                                      out / "fig6-8_final_ground-truth.png")
+                                      out / "fig6-8_final_ground-truth.png", state_ids=fig_idx)
     metrics["figures"]["densities/ground truth"] = "fig4-5_densities_ground-truth.png"
     metrics["figures"]["final/ground truth"] = "fig6-8_final_ground-truth.png"
     if value_errors:
@@ -379,7 +385,8 @@ def _validate(ds: GroundTruthDataset, label: str, methods: dict[str, Policy], ou
         finals[f"{name}, alpha={game.alpha:g}"] = (ev.trajectory.x1[sel, -1],
                                                     ev.trajectory.x2[sel, -1])
     temp["rows"] = {lab: {"x1T": a.tolist(), "x2T": b.tolist()} for lab, (a, b) in finals.items()}
-    figures.temperature_figure(finals, game.name, out / "fig7_temperature.png")
+    figures.temperature_figure(finals, game.name, out / "fig7_temperature.png",
+                               state_ids=fig_idx)
     metrics["figures"]["fig7"] = "fig7_temperature.png"
     metrics["temperature"] = temp
 
