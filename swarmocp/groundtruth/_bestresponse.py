@@ -62,6 +62,10 @@ GLOBAL_POLISHED = 3
 #: Largest default direction bank (``bank_size = 0``).
 BANK_MAX = 6000
 
+#: The default bank also keeps ``size * M**3`` (the cost of its flow products per step)
+#: below this, so that building it stays a few seconds on large graphs (M = 50: 1600).
+BANK_FLOP_BUDGET = 2e8
+
 _GL_NODES = np.array([0.5 - np.sqrt(0.15), 0.5, 0.5 + np.sqrt(0.15)])
 _GL_WEIGHTS = np.array([5.0, 8.0, 5.0]) / 18.0
 
@@ -101,7 +105,7 @@ class BestResponseOptions:
         directions) are refined by the fixed-point map ``c <- grad phi(X(c))``.
     bank_size : int, default 0
         Directions in the bank (at least; 0: ``bank_per_vertex_squared * M**2``,
-        at most :data:`BANK_MAX`).
+        at most :data:`BANK_MAX` and ``BANK_FLOP_BUDGET / M**3``).
     bank_per_vertex_squared : int, default 30
         Bank directions per squared vertex count when ``bank_size`` is 0.
     n_basins : int, default 4
@@ -430,7 +434,8 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
     for _ in range(n_random):
         cands.append(extremal_control(game, rng.normal(size=M)))
     if max_iter > 0 and opts.global_search:
-        size = opts.bank_size or min(opts.bank_per_vertex_squared * M * M, BANK_MAX)
+        size = opts.bank_size or min(opts.bank_per_vertex_squared * M * M, BANK_MAX,
+                                     int(BANK_FLOP_BUDGET / M ** 3))
         bank = direction_bank(game, size, seed)
         found = costate_search(game, x0, Y, w, bank=bank, n_basins=opts.n_basins,
                                n_iter=opts.n_fixed_point, directions=[*grads, *Y])
