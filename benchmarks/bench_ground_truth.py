@@ -8,6 +8,9 @@ For each preset and temperature, ``--n`` Dirichlet(1) initial states (seed 0,
   reaches a pure equilibrium),
 - ``shooting-no-restarts``: the same with ``restarts=0`` (not in the default
   ``--variants``),
+- ``shooting-local``: the defaults with the best response's global search off
+  and no proof (the local search that certificates came from before; not in the
+  default ``--variants``),
 - ``casadi`` and ``casadi-no-cert``: method ``"casadi"`` (CasADi multiple
   shooting of the smoothed BVP with a rootfinder, then exact shooting),
   with and without certification (not in the default ``--variants``),
@@ -65,6 +68,10 @@ VARIANTS = {
     "shooting": {"method": "shooting"},  # the defaults: 40 screened restarts where needed
     # without the seeded random restarts (the defaults before 2026-12-15)
     "shooting-no-restarts": {"method": "shooting", "restarts": 0},
+    # the best response of before the global search (local starts only), never proved:
+    # the search the sound-certificates issue replaced, timed in the same run
+    "shooting-local": {"method": "shooting", "br_options": {"global_search": False},
+                       "prove": False},
     "casadi": {"method": "casadi"},
     "casadi-no-cert": {"method": "casadi", "certify": False},
     # the paper's method as it stands: its PMP candidate, judged, never proved
