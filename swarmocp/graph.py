@@ -35,6 +35,19 @@ def _as_bounds(value: float | Sequence[float], n_edges: int, name: str) -> tuple
     return tuple(values)
 
 
+def _check_count(name: str, value: object, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise TypeError(f"`{name}` must be an integer; got {value!r}")
+    if value < low:
+        raise ValueError(f"`{name}` must be at least {low}; got {value}")
+    return int(value)
+
+
+def _check_flag(name: str, value: object) -> None:
+    if not isinstance(value, bool | np.bool_):
+        raise TypeError(f"`{name}` must be True or False; got {value!r}")
+
+
 @dataclass(frozen=True, kw_only=True)
 class Graph:
     """A directed graph whose edges carry bounded transition rates.
@@ -49,8 +62,8 @@ class Graph:
     u_min, u_max : tuple of float
         Per-edge control bounds, ``0 <= u_min_e <= u_max_e``.
 
-    Use the constructors :meth:`from_edges`, :meth:`ring` and
-    :meth:`bidirected` rather than the raw initializer.
+    Use the constructors :meth:`from_edges`, :meth:`ring`, :meth:`bidirected`,
+    :meth:`line`, :meth:`star` and :meth:`grid` rather than the raw initializer.
     """
 
     n_vertices: int
@@ -113,7 +126,8 @@ class Graph:
         cls, n_vertices: int, *, u_min: float | Sequence[float] = 0.0,
         u_max: float | Sequence[float] = 1.0,
     ) -> Graph:
-        """Directed ring ``0 -> 1 -> ... -> M-1 -> 0``."""
+        """Directed ring ``0 -> 1 -> ... -> M-1 -> 0`` (``E = M``)."""
+        n_vertices = _check_count("n_vertices", n_vertices, 2)
         edges = [(v, (v + 1) % n_vertices) for v in range(n_vertices)]
         return cls.from_edges(n_vertices, edges, u_min=u_min, u_max=u_max)
 
@@ -127,6 +141,67 @@ class Graph:
         for a, b in pairs:
             edges += [(a, b), (b, a)]
         return cls.from_edges(n_vertices, edges, u_min=u_min, u_max=u_max)
+
+    @classmethod
+    def line(
+        cls, n_vertices: int, *, bidirected: bool = True,
+        u_min: float | Sequence[float] = 0.0, u_max: float | Sequence[float] = 1.0,
+    ) -> Graph:
+        """Path ``0 - 1 - ... - M-1``: both directions of each link, or ``0 -> 1 -> ... -> M-1``.
+
+        Edges are ordered link by link: ``(v, v+1)`` then (when ``bidirected``)
+        ``(v+1, v)``, for ``v = 0 .. M-2``; ``E = 2 (M - 1)`` or ``M - 1``.
+        """
+        n = _check_count("n_vertices", n_vertices, 2)
+        _check_flag("bidirected", bidirected)
+        pairs = [(v, v + 1) for v in range(n - 1)]
+        if bidirected:
+            return cls.bidirected(n, pairs, u_min=u_min, u_max=u_max)
+        return cls.from_edges(n, pairs, u_min=u_min, u_max=u_max)
+
+    @classmethod
+    def star(
+        cls, n_vertices: int, *, bidirected: bool = True,
+        u_min: float | Sequence[float] = 0.0, u_max: float | Sequence[float] = 1.0,
+    ) -> Graph:
+        """Hub ``0`` joined to each leaf ``1 .. M-1``: both directions, or hub -> leaf only.
+
+        Edges are ordered leaf by leaf: ``(0, k)`` then (when ``bidirected``)
+        ``(k, 0)``; ``E = 2 (M - 1)`` or ``M - 1``.
+        """
+        n = _check_count("n_vertices", n_vertices, 2)
+        _check_flag("bidirected", bidirected)
+        pairs = [(0, k) for k in range(1, n)]
+        if bidirected:
+            return cls.bidirected(n, pairs, u_min=u_min, u_max=u_max)
+        return cls.from_edges(n, pairs, u_min=u_min, u_max=u_max)
+
+    @classmethod
+    def grid(
+        cls, rows: int, cols: int, *, u_min: float | Sequence[float] = 0.0,
+        u_max: float | Sequence[float] = 1.0,
+    ) -> Graph:
+        """Bidirected ``rows x cols`` lattice: vertex ``r * cols + c`` is row ``r``, column ``c``.
+
+        Each horizontal link ``(r, c) - (r, c+1)`` and each vertical link
+        ``(r, c) - (r+1, c)`` carries both directions, so ``M = rows cols`` and
+        ``E = 2 (rows (cols - 1) + cols (rows - 1))`` (3 x 3: 9 regions, 24
+        edges). Links are listed vertex by vertex, right neighbour before the
+        one below, each as ``(a, b), (b, a)`` (:meth:`bidirected`).
+        """
+        r_n = _check_count("rows", rows, 1)
+        c_n = _check_count("cols", cols, 1)
+        if r_n * c_n < 2:
+            raise ValueError(f"a grid needs at least 2 vertices; got rows={r_n}, cols={c_n}")
+        pairs: list[tuple[int, int]] = []
+        for r in range(r_n):
+            for c in range(c_n):
+                v = r * c_n + c
+                if c + 1 < c_n:
+                    pairs.append((v, v + 1))
+                if r + 1 < r_n:
+                    pairs.append((v, v + c_n))
+        return cls.bidirected(r_n * c_n, pairs, u_min=u_min, u_max=u_max)
 
     # ------------------------------------------------------------------ derived data
     @property
