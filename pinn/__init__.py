@@ -2,11 +2,13 @@
 
 Train with :func:`train` (settings in :class:`PINNConfig`, presets via
 :func:`preset`), load a saved model with :func:`load_model` and use it as a
-swarmocp policy (``model.control(t, x1, x2)``). The HJI residual
+swarmocp policy (``model.control(t, x1, x2)``) or as CasADi functions
+(:func:`casadi_value`, :func:`casadi_policy`, ``model.casadi_law()``). The HJI residual
 (:func:`hji_residual`) is built from the game's single
 :class:`swarmocp.algebra.GameAlgebra` over :class:`TorchOps`. See ``docs/pinn.md``.
 """
 
+from .casadi_model import casadi_policy, casadi_value, casadi_value_and_grad
 from .config import PRESETS, PINNConfig, load_config, preset
 from .data import Supervision, supervision_from_dataset
 from .network import FunctionValue, ValueEval, ValueNetwork
@@ -29,6 +31,9 @@ __all__ = [
     "ValidationScore",
     "ValueEval",
     "ValueNetwork",
+    "casadi_policy",
+    "casadi_value",
+    "casadi_value_and_grad",
     "hji_residual",
     "horizon_schedule",
     "load_config",

@@ -18,6 +18,7 @@ import torch
 from swarmocp._torch import atomic_save, resolve_device, resolve_dtype, safe_load
 from swarmocp.game import SwarmGame
 
+from .casadi_model import casadi_policy, casadi_value
 from .config import PINNConfig
 from .network import ValueNetwork
 from .ops import torch_algebra
@@ -100,6 +101,27 @@ class PINNModel:
         e = self.game.n_edges
         return (u1.cpu().numpy().astype(float).reshape(*lead, e),
                 u2.cpu().numpy().astype(float).reshape(*lead, e))
+
+    # ----------------------------------------------------------------- CasADi
+    def casadi_law(self) -> Any:
+        """The smoothed feedback law as ``casadi.Function`` ``law(t, x1, x2, k) -> (u1, u2)``.
+
+        :func:`pinn.casadi_model.casadi_policy` with ``smooth=True``, built once and
+        cached on the model (from the weights at the first call). Having this method is what marks a policy as
+        CasADi-expressible (the exploitability solver checks ``hasattr(policy,
+        "casadi_law")``).
+        """
+        law = self.__dict__.get("_casadi_law")
+        if law is None:
+            law = self._casadi_law = casadi_policy(self, smooth=True)
+        return law
+
+    def casadi_value(self) -> Any:
+        """``pinn_value(t, x1, x2) -> V`` (2 x 1) as a ``casadi.Function`` (cached)."""
+        fn = self.__dict__.get("_casadi_value")
+        if fn is None:
+            fn = self._casadi_value = casadi_value(self)
+        return fn
 
     def payoffs(self, x1: Any, x2: Any) -> np.ndarray:
         """The game's terminal payoffs via the torch algebra (a consistency hook)."""

@@ -111,7 +111,7 @@ INTERNAL: dict[str, list[list[str]]] = {
     "pinn": [
         ["pinn.config", "pinn.coords", "pinn.ops", "pinn.data"],
         ["pinn.network"],
-        ["pinn.residual"],
+        ["pinn.residual", "pinn.casadi_model"],
         ["pinn.policy"],
         ["pinn.train"],
         ["pinn.select"],
@@ -291,9 +291,9 @@ SWARMOCP_ALL = [
 PINN_ALL = [
     "PRESETS", "FunctionValue", "HJIResidual", "PINNConfig", "PINNModel", "Selection",
     "Supervision", "TorchOps", "TrainResult", "ValidationScore", "ValueEval", "ValueNetwork",
-    "hji_residual", "horizon_schedule", "load_config", "load_model", "lr_schedule",
-    "nash_controls", "preset", "sample_points", "supervision_from_dataset", "torch_algebra",
-    "train", "train_best_of",
+    "casadi_policy", "casadi_value", "casadi_value_and_grad", "hji_residual", "horizon_schedule",
+    "load_config", "load_model", "lr_schedule", "nash_controls", "preset", "sample_points",
+    "supervision_from_dataset", "torch_algebra", "train", "train_best_of",
 ]
 
 NASHQ_ALL = [
