@@ -55,7 +55,8 @@ LAYERS: list[list[str]] = [
     # the public facade `import swarmocp`
     ["swarmocp"],
     # evaluation of policies against ground truth, audits of certificates
-    ["swarmocp.evaluate", "swarmocp.audit", "swarmocp.audit.*"],
+    ["swarmocp.evaluate", "swarmocp.audit", "swarmocp.audit.*", "swarmocp.exploit",
+     "swarmocp.exploit.*"],
     # ground-truth datasets
     ["swarmocp.dataset", "swarmocp.dataset.*"],
     # the torch-based solvers (independent of each other, rule 3)
@@ -92,6 +93,13 @@ INTERNAL: dict[str, list[list[str]]] = {
         ["swarmocp.audit._nlp"],
         ["swarmocp.audit._audit"],
         ["swarmocp.audit"],
+    ],
+    "swarmocp.exploit": [
+        ["swarmocp.exploit._options", "swarmocp.exploit._result", "swarmocp.exploit._judge"],
+        ["swarmocp.exploit._search"],
+        ["swarmocp.exploit._starts", "swarmocp.exploit._shooting"],
+        ["swarmocp.exploit._solve"],
+        ["swarmocp.exploit"],
     ],
     "swarmocp.dataset": [
         ["swarmocp.dataset.format", "swarmocp.dataset.sample"],
@@ -269,7 +277,7 @@ def test_pinn_and_nashq_are_independent():
 
 
 #: Packages whose modules are all implementation, behind the package's ``__init__``.
-PRIVATE_PACKAGES = ("swarmocp/groundtruth", "swarmocp/audit")
+PRIVATE_PACKAGES = ("swarmocp/groundtruth", "swarmocp/audit", "swarmocp/exploit")
 
 
 @pytest.mark.parametrize("folder", PRIVATE_PACKAGES)
