@@ -46,6 +46,7 @@ stdout.
     python benchmarks/bench_scaling.py --graphs ring4,ring10 --states 2 --baseline none \\
         --out /tmp/s.json --figure /tmp/s.png                           # a smoke run
     python benchmarks/bench_scaling.py --graphs ring20 --baseline-budget 120 --out /tmp/s.json
+    python benchmarks/bench_scaling.py --replot RESULT.json --figure docs/figures/scaling.png
 """
 
 from __future__ import annotations
@@ -344,13 +345,15 @@ def table(rows: list[dict[str, Any]], rev: str | None) -> str:
     return "\n".join(lines)
 
 
-def figure(rows: list[dict[str, Any]], rev: str | None, path: Path) -> Path:
+def figure(rows: list[dict[str, Any]], rev: str | None, path: Path, caption: str = "") -> Path:
     """Log-log median solve time against M: one panel per family; solid = this code,
-    dashed = the baseline (line style = source, as in swarmocp/report/figures.py)."""
+    dashed = the baseline (line style = source, as in swarmocp/report/figures.py).
+    ``caption`` (the run: states, seed, alpha, commit, date, host) goes on top."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullLocator
 
     from swarmocp.report.figures import DPI
 
@@ -380,17 +383,37 @@ def figure(rows: list[dict[str, Any]], rev: str | None, path: Path) -> Path:
             ref = med[-1] * (M / M[-1]) ** 3
             ax.loglog(M, ref, ":", color="grey", label="slope 3 (M^3)")
         ax.set_xticks(M, [str(int(m)) for m in M])
-        ax.minorticks_off()
+        ax.xaxis.set_minor_locator(NullLocator())
         ax.set_xlabel("regions M")
         ax.set_title(f"{fam}s: certified solve_open_loop", fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
     axes[0, 0].set_ylabel("wall time per state (s)")
+    if caption:
+        fig.suptitle(caption, fontsize=8)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
+
+
+def caption(result: dict[str, Any]) -> str:
+    """The figure's top line: the run's states, seed, temperature, commit, date and CPUs."""
+    meta, cfg = result["meta"], result["meta"]["config"]
+    commit = (meta["commit"] or "?")[:7] + ("+dirty" if meta["dirty"] else "")
+    return (f"median of {cfg['states']} Dirichlet(1) states per graph (seed {cfg['seed']}), "
+            f"alpha {float(cfg['alpha']):g}; commit {commit}, {meta['utc'][:10]}, "
+            f"{meta['host']['cpu_count']} CPUs")
+
+
+def replot(path: Path, fig_path: Path) -> int:
+    """Draw the figure of a result file again (no solving)."""
+    result = json.loads(path.read_text())
+    rev = (result.get("baseline") or {}).get("rev")
+    figure(result["rows"], rev, fig_path, caption=caption(result))
+    print(f"figure: {fig_path}")
+    return 0
 
 
 # ---------------------------------------------------------------------- main
@@ -431,8 +454,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="result JSON (default benchmarks/results/scaling_<UTC date>.json)")
     p.add_argument("--figure", default=str(REPO / "docs" / "figures" / "scaling.png"),
                    help="log-log PNG (default docs/figures/scaling.png; 'none': skip)")
+    p.add_argument("--replot", metavar="JSON", default=None,
+                   help="only draw --figure again from a result file of this script")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    if args.replot is not None:
+        if args.figure == "none" or not Path(args.replot).is_file():
+            p.error("--replot needs an existing result file and a --figure path")
+        return replot(Path(args.replot), Path(args.figure))
     try:
         graphs = [(name, *parse_graph(name)) for name in args.graphs.split(",") if name]
     except (ValueError, TypeError) as exc:
@@ -500,7 +529,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     print(f"exponent in M ({side}, {fam}, {key}): {d['M']['exponent']:.2f} "
                           f"over M = {[int(m) for m in d['M']['x']]}")
     if fig_path is not None:
-        figure(rows, rev, fig_path)
+        figure(rows, rev, fig_path, caption=caption(result))
         print(f"figure: {fig_path}")
     print(f"results: {out}")
     return 0
