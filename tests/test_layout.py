@@ -90,7 +90,7 @@ INTERNAL: dict[str, list[list[str]]] = {
         ["swarmocp.groundtruth"],
     ],
     "swarmocp.audit": [
-        ["swarmocp.audit._nlp"],
+        ["swarmocp.audit._nlp", "swarmocp.audit._dp"],
         ["swarmocp.audit._audit"],
         ["swarmocp.audit"],
     ],
