@@ -102,7 +102,15 @@ def test_metrics_json_matches_markdown_table(tiny):
         rows = list(csv.DictReader(f))
     assert len(rows) == 6
     assert list(rows[0]) == ["method", "state", "x1_1", "x1_2", "x2_1", "x2_2", "V1_hat",
-                             "V2_hat", "V1_true", "V2_true", "nash_gap", "certificate"]
+                             "V2_hat", "V1_true", "V2_true", "nash_gap", "certificate",
+                             "exploitability_1", "exploitability_2", "exploitability_s"]
+    # not asked for (the default --exploitability 0): empty cells, null statistics
+    assert all(x[c] == "" for x in rows for c in ("exploitability_1", "exploitability_2",
+                                                  "exploitability_s"))
+    assert r["exploitability_n"] == 0 and m["exploitability"]["n"] == 0
+    assert r["exploitability_mean"] == r["exploitability_max"] == [None, None]
+    assert "exploitability" not in m["figures"]
+    assert row.count("not computed") == 2 and "Not computed in this run" in md
     assert [int(x["state"]) for x in rows] == list(range(6))
     v_hat = np.array([float(x["V1_hat"]) for x in rows])
     v_true = np.array([float(x["V1_true"]) for x in rows])
@@ -117,3 +125,39 @@ def test_validate_refuses_a_model_of_another_game(tiny, capsys):
                  "--out", str(d / "bad")]) == 2
     assert "differs from the dataset's" in capsys.readouterr().err
     assert not Path(d / "bad" / "report.html").exists()
+
+
+def test_exploitability_end_to_end(tiny, capsys):
+    """``--exploitability 2``: the first two states get both players' gains, >= 0 and never
+    below the replayed open-loop lower bound; the others stay empty."""
+    pytest.importorskip("swarmocp.exploit")
+    d, data, model_path = tiny
+    out = d / "out_exploit"
+    assert main(["validate", "--data", str(data), "--pinn", str(model_path), "--out", str(out),
+                 "--n-gap", "2", "--n-guided", "0", "--exploitability", "2"]) == 0
+    assert "exploitability P1 mean" in capsys.readouterr().out
+    m = json.loads((out / "metrics.json").read_text())
+    r = m["methods"]["PINN"]
+    assert r["exploitability_n"] == 2 and m["exploitability"]["states"] == [0, 1]
+    assert r["exploitability_solver"] and set(r["exploitability_solver"]) <= {
+        "casadi", "derivative-free"}
+    with open(out / "per_state.csv") as f:
+        rows = list(csv.DictReader(f))
+    e = np.array([[float(x["exploitability_1"]), float(x["exploitability_2"])]
+                  for x in rows[:2]])
+    assert np.all(e >= 0) and all(float(x["exploitability_s"]) > 0 for x in rows[:2])
+    assert all(x["exploitability_1"] == x["exploitability_2"] == "" for x in rows[2:])
+    for k, f in (("mean", np.mean), ("median", np.median), ("max", np.max)):
+        assert r[f"exploitability_{k}"] == pytest.approx(f(e, axis=0).tolist(), rel=1e-8), k
+    lb = m["open_loop_vs_feedback"]["PINN"]  # the same two states (--n-gap 2)
+    assert e.max(1).mean() >= lb["feedback_gap_lower_bound_mean"] - 1e-9
+    assert e.max() >= lb["feedback_gap_lower_bound_max"] - 1e-9
+    assert (out / m["figures"]["exploitability"]).exists()
+    md = (out / "report.md").read_text()
+    assert "## Exploitability of the feedback policies" in md
+    assert "Computed on the first 2 certified states" in md
+    from swarmocp.report.render import _fmt
+
+    row = next(line for line in md.splitlines() if line.startswith("| PINN |"))
+    assert f"{_fmt(r['exploitability_mean'][0])} / {_fmt(r['exploitability_median'][0])} / " \
+           f"{_fmt(r['exploitability_max'][0])} (n=2)" in row

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 
 import numpy as np
@@ -109,3 +110,45 @@ def test_sampler_errors():
         so.sample_states(3, 0)
     with pytest.raises(ValueError, match="`method` must be one of"):
         so.sample_states(3, 5, method="sobol")
+
+
+@pytest.fixture(scope="module")
+def two_state_dataset(tmp_path_factory):
+    from swarmocp.dataset import generate_dataset
+
+    path = tmp_path_factory.mktemp("validate") / "gt.h5"
+    generate_dataset(so.get_case("two-region"), path, n=2, seed=0, workers=1, progress=False)
+    return path
+
+
+@pytest.mark.parametrize(("n", "pattern"), [
+    (-1, r"^`n_exploitability` must be a non-negative integer; got -1$"),
+    (1.5, r"^`n_exploitability` must be a non-negative integer; got 1\.5$"),
+    (True, r"^`n_exploitability` must be a non-negative integer; got True$"),
+    ("2", r"^`n_exploitability` must be a non-negative integer; got '2'$"),
+    (3, r"^`n_exploitability` must be at most the number of certified states used \(2\); "
+        r"got 3$"),
+])
+def test_validate_refuses_a_bad_exploitability_count_before_work(n, pattern, two_state_dataset,
+                                                                  tmp_path, monkeypatch):
+    rv = importlib.import_module("swarmocp.report.validate")  # the package shadows the name
+
+    def boom(*a, **k):
+        raise AssertionError("validation started before n_exploitability was checked")
+
+    monkeypatch.setattr(rv, "evaluate_policy", boom)
+    out = tmp_path / "report"
+    with pytest.raises(ValueError, match=pattern):
+        rv.validate(two_state_dataset, {}, out, open_loop_replay=True, n_exploitability=n)
+    assert not out.exists()
+
+
+def test_exploitability_count_is_bounded_by_the_states_used(two_state_dataset, tmp_path,
+                                                            monkeypatch):
+    rv = importlib.import_module("swarmocp.report.validate")  # the package shadows the name
+
+    monkeypatch.setattr(rv, "evaluate_policy", lambda *a, **k: (_ for _ in ()).throw(
+        AssertionError("validation started")))
+    with pytest.raises(ValueError, match=r"certified states used \(1\); got 2$"):
+        rv.validate(two_state_dataset, {}, tmp_path / "r", open_loop_replay=True, n_states=1,
+                    n_exploitability=2)

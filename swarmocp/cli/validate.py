@@ -44,6 +44,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="Nash gaps on the first N of them (default all)")
     p.add_argument("--n-guided", type=nonneg_int, default=20,
                    help="trajectories in the policy-guided BVP study (default 20)")
+    p.add_argument("--exploitability", type=nonneg_int, default=0, metavar="N",
+                   help="exploitability of each feedback method (best response to the "
+                   "opponent's feedback law, the opponent reacting) on the first N certified "
+                   "states (default 0: not computed; a best-response search per state and "
+                   "player)")
     p.add_argument("--threads", type=_threads_type(), metavar="N|auto",
                    help="torch intra-op threads for the PINN / Nash-DQN models (default auto: "
                    "1 on machines with at most 4 cores)")
@@ -93,6 +98,12 @@ def run(args: argparse.Namespace) -> int:
 
         apply_threads(args.threads)
     ds = load_dataset(args.data)
+    from ..report.validate import states_used
+
+    n_used = states_used(ds, args.n_states)
+    if args.exploitability > n_used:
+        raise CLIError(f"--exploitability must be at most the number of certified states used "
+                       f"({n_used}); got {args.exploitability}")
     missing = int(ds.n - ds.done.sum())
     if missing:
         print(f"swarmocp: warning: {args.data} is incomplete: {missing} of {ds.n} samples were "
@@ -107,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
     with cleanup_new_dir(args.out):
         metrics = validate(ds, methods, args.out, dt=args.dt, n_states=args.n_states,
                            n_gap=args.n_gap, n_guided=args.n_guided,
-                           open_loop_replay=args.open_loop)
+                           open_loop_replay=args.open_loop,
+                           n_exploitability=args.exploitability)
     if args.json:
         print_json(metrics)
     else:
@@ -133,5 +145,10 @@ def headline(metrics: dict, out: str) -> str:
         lines.append(f"  {name}: mean V̂ - V = {f(gap[0])}, {f(gap[1])}; Nash gap mean "
                      f"{f(m['nash_gap_mean'], '.2e')}, max {f(m['nash_gap_max'], '.2e')} "
                      f"(n={m['nash_gap_n']})")
+        if m.get("exploitability_n"):
+            ex, mx = m["exploitability_mean"], m["exploitability_max"]
+            lines.append(f"    exploitability P1 mean {f(ex[0], '.2e')}, max {f(mx[0], '.2e')}; "
+                         f"P2 mean {f(ex[1], '.2e')}, max {f(mx[1], '.2e')} "
+                         f"(n={m['exploitability_n']}, {m['exploitability_s']:.0f} s)")
     lines.append(f"wrote {out}/report.html, report.md, metrics.json, per_state.csv")
     return "\n".join(lines)

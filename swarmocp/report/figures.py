@@ -32,9 +32,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.ticker import MaxNLocator
 
 __all__ = ["METHOD_STYLES", "SWARM_COLORS", "SWARM_LABELS", "density_figure",
-           "final_distribution_figure", "open_loop_feedback_figure", "overlay_figure",
+           "exploitability_figure", "final_distribution_figure", "open_loop_feedback_figure",
+           "overlay_figure",
            "state_label", "states_caption", "temperature_figure", "value_error_figure"]
 
 #: Colour of swarm 1 and swarm 2 in every figure.
@@ -108,6 +110,36 @@ def value_error_figure(errors: dict[str, np.ndarray], case: str, path: Path) -> 
         ax.set_ylabel("number of initial states")
         ax.set_title(f"{case}: value error, {SWARM_LABELS[j]}", fontsize=10)
         if errors:
+            ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def exploitability_figure(gains: dict[str, np.ndarray], case: str, path: Path) -> Path:
+    """Histograms of each method's exploitability per player; ``gains[m]`` is ``(n, 2)``.
+
+    Player ``i``'s exploitability from a state is its best payoff against the opponent's
+    feedback law (the opponent reacting) minus its closed-loop payoff (>= 0). One panel
+    per player in that swarm's colour; methods differ by line style (as in Fig. 2); NaN
+    (not computed) is left out, and each legend entry states how many states it counts.
+    """
+    fig, axes = plt.subplots(1, 2, figsize=(8.5, 3.2), squeeze=False)
+    for j in range(2):
+        ax = axes[0, j]
+        vals = [np.asarray(g[:, j], float) for g in gains.values()]
+        allv = np.concatenate(vals) if vals else np.zeros(0)
+        allv = allv[np.isfinite(allv)]
+        top = float(allv.max()) if allv.size and allv.max() > 0 else 1.0
+        bins = np.linspace(0.0, top, 31)
+        for m, (name, v) in enumerate(zip(gains, vals, strict=True)):
+            v = v[np.isfinite(v)]
+            ax.hist(v, bins=bins, histtype="step", lw=1.6, color=SWARM_COLORS[j],
+                    ls=METHOD_STYLES[m % len(METHOD_STYLES)], label=f"{name} (n={v.size})")
+        ax.set_xlabel(f"exploitability of {SWARM_LABELS[j]}: best response - V̂{j + 1} "
+                      "(payoff units)", fontsize=8)
+        ax.set_ylabel("number of initial states")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_title(f"{case}: exploitability, {SWARM_LABELS[j]}", fontsize=10)
+        if gains:
             ax.legend(fontsize=8)
     return _save(fig, path)
 

@@ -31,6 +31,35 @@ def _fmt(v: Any, nd: int = 4) -> str:
     return str(v)
 
 
+def _exploit_cell(r: dict[str, Any], j: int) -> str:
+    """``mean / median / max (n=N)`` of player ``j``'s exploitability; ``not computed``."""
+    n = r.get("exploitability_n", 0)
+    if not n:
+        return "not computed"
+    vals = [r[f"exploitability_{k}"][j] for k in ("mean", "median", "max")]
+    return " / ".join(_fmt(v) for v in vals) + f" (n={n})"
+
+
+def _exploit_text(m: dict[str, Any]) -> str:
+    """What the exploitability columns mean, and on how many states they were computed."""
+    e = m.get("exploitability") or {}
+    head = ("Exploitability of player i: its best payoff when it deviates alone from the "
+            "method's feedback policy while the opponent keeps reacting with that policy, "
+            "minus its closed-loop payoff V̂i; zero for a feedback Nash equilibrium, and never "
+            "below the lower bound (its deviations are among those tried).")
+    if not e.get("n"):
+        return head + (" Not computed in this run (`swarmocp validate --exploitability N` "
+                       "computes it on the first N certified states).")
+    solvers = sorted({s for r in m["methods"].values()
+                      for s in r.get("exploitability_solver", [])})
+    secs = sum(r.get("exploitability_s", 0.0) for r in m["methods"].values())
+    failed = sum(r.get("exploitability_failed", 0) for r in m["methods"].values())
+    tail = (f" {failed} best-response searches did not converge; their gains are still "
+            "attained by a deviation, so they under-estimate." if failed else "")
+    return head + (f" Computed on the first {e['n']} certified states (solver: "
+                   f"{', '.join(solvers) or 'n/a'}; {_fmt(secs, 1)} s).{tail}")
+
+
 def _blocks(m: dict[str, Any]) -> list[tuple[str, Any]]:
     """The report as a list of (kind, content): heading, text, table, image."""
     case = m["case"]
@@ -63,13 +92,20 @@ def _blocks(m: dict[str, Any]) -> list[tuple[str, Any]]:
                       f"({gt['pure']} pure, {gt['mixed']} mixed), failures: {fails}; "
                       f"{gt['states_used']} certified states used below{cert_text}; largest "
                       f"certified Nash gap {_fmt(gt['nash_gap_max'])}."))
+    olfb = m.get("open_loop_vs_feedback", {})
     rows = [["ground truth (open-loop Nash)", _fmt(gt["mean_payoffs"][0]),
-             _fmt(gt["mean_payoffs"][1]), "", "", "0 (certified)", "", str(gt["states_used"])]]
+             _fmt(gt["mean_payoffs"][1]), "", "", "0 (certified)", "", "", "", "",
+             str(gt["states_used"])]]
     for name, r in m["methods"].items():
+        lb = olfb.get(name)
         rows.append([name, _fmt(r["mean_payoffs"][0]), _fmt(r["mean_payoffs"][1]),
                      _fmt(r["payoff_gap"][0]), _fmt(r["payoff_gap"][1]),
                      f"{_fmt(r['nash_gap_mean'])} / {_fmt(r['nash_gap_max'])} "
                      f"(n={r['nash_gap_n']})",
+                     "" if lb is None else
+                     f"{_fmt(lb['feedback_gap_lower_bound_mean'])} / "
+                     f"{_fmt(lb['feedback_gap_lower_bound_max'])} (n={lb['n']})",
+                     _exploit_cell(r, 0), _exploit_cell(r, 1),
                      _fmt(r.get("value_error_mean")), str(r["n"])])
     paper = m.get("paper") or {}
     if paper.get("mean_payoffs"):
@@ -77,17 +113,31 @@ def _blocks(m: dict[str, Any]) -> list[tuple[str, Any]]:
             if paper.get(meth):
                 rows.append([f"paper: {meth}", _fmt(paper["mean_payoffs"][0], 3),
                              _fmt(paper["mean_payoffs"][1], 3), _fmt(paper[meth][0], 4),
-                             _fmt(paper[meth][1], 4), "not measured", "", "paper"])
+                             _fmt(paper[meth][1], 4), "not measured", "not measured",
+                             "not measured", "not measured", "", "paper"])
     B.append(("table", (["method", "mean V1", "mean V2", "mean V̂1 − V1", "mean V̂2 − V2",
-                         "Nash gap mean / max", "mean abs(V_NN(z0,0) − V) (P1 / P2)", "states"],
+                         "open-loop Nash gap of the realized controls, mean / max",
+                         "feedback Nash gap, lower bound from replayed open-loop deviations, "
+                         "mean / max", "exploitability P1, mean / median / max",
+                         "exploitability P2, mean / median / max",
+                         "mean abs(V_NN(z0,0) − V) (P1 / P2)", "states"],
                         rows)))
     if paper.get("note"):
         B.append(("text", f"Paper note: {paper['note']}; the paper's BVP converged on "
                           f"{paper.get('bvp_converged')} states."))
-    B.append(("text", "Nash gap: max over players of (best response − payoff) of the realized "
-                      "controls judged as open-loop strategies; a lower bound on the true "
-                      "exploitability."))
+    B.append(("text", "Open-loop Nash gap: max over players of (best response − payoff) of the "
+                      "realized controls judged as open-loop strategies (the opponent's "
+                      "realized controls are held fixed). Feedback Nash gap, lower bound: the "
+                      "best gain among a few replayed open-loop deviations (the certified "
+                      "open-loop strategy, open-loop best responses) while the opponent keeps "
+                      "its feedback policy."))
+    B.append(("text", _exploit_text(m)))
     figs = m.get("figures", {})
+    if "exploitability" in figs:
+        B.append(("h2", "Exploitability of the feedback policies"))
+        B.append(("image", (figs["exploitability"], f"{case}: exploitability per player "
+                                                     "(best response to the opponent's "
+                                                     "feedback law − closed-loop payoff)")))
     if "fig2" in figs:
         B.append(("h2", "Fig. 2: value error at the initial time"))
         B.append(("image", (figs["fig2"], f"{case}: |V_NN(z0,0) − V_i| per player")))
@@ -140,7 +190,8 @@ def _blocks(m: dict[str, Any]) -> list[tuple[str, Any]]:
                      f"{_fmt(r['feedback_gap_lower_bound_max'])}"])
     B.append(("table", (["method", "states", "open-loop mean J1 / J2",
                          "feedback mean V̂1 / V̂2", "mean L1 distance of final states",
-                         "feedback Nash gap, lower bound (mean / max)"], rows)))
+                         "feedback Nash gap, lower bound from replayed open-loop deviations "
+                         "(mean / max)"], rows)))
     if m.get("open_loop_vs_feedback"):
         B.append(("text", "Feedback Nash gap " + next(iter(
             m["open_loop_vs_feedback"].values()))["label"] + "."))

@@ -101,13 +101,57 @@ def _feedback_gap_lower_bound(game: SwarmGame, policy: Policy, x1: np.ndarray, x
     return best - payoffs
 
 
+def _check_count(name: str, value: Any) -> None:
+    """A non-negative integer (``bool`` refused: ``True`` is not a count)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+        raise ValueError(f"`{name}` must be a non-negative integer; got {value!r}")
+
+
+def states_used(ds: GroundTruthDataset, n_states: int | None = None) -> int:
+    """How many certified states ``validate`` plays from (the first ``n_states`` of them)."""
+    n = int(np.count_nonzero(ds.done & ds.certified))
+    return n if n_states is None else min(n, int(n_states))
+
+
+def _exploitability(game: SwarmGame, policy: Policy, x1: np.ndarray, x2: np.ndarray,
+                    extra: list[list[OpenLoopSchedule]], dt: float,
+                    progress: bool | None) -> tuple[Any, float]:
+    """:func:`swarmocp.exploit.exploitability` at the report's simulator step, and its seconds."""
+    from ..exploit import FeedbackBestResponseOptions, exploitability
+
+    t0 = time.perf_counter()
+    ex = exploitability(game, policy, x1, x2, options=FeedbackBestResponseOptions(dt=dt),
+                        extra_schedules=extra, progress=progress)
+    return ex, time.perf_counter() - t0
+
+
+def _exploitability_metrics(ex: Any | None, seconds: float) -> dict[str, Any]:
+    """The ``exploitability_*`` keys of one method in ``metrics.json`` (null when not run)."""
+    if ex is None:
+        return {"exploitability_n": 0, "exploitability_mean": [None, None],
+                "exploitability_median": [None, None], "exploitability_max": [None, None],
+                "exploitability_failed": 0, "exploitability_solver": [],
+                "exploitability_s": 0.0}
+    summ = ex.summary()
+    stats = {k: [_f(summ[f"player{i}"][k]) if summ[f"player{i}"]["n"] else None
+                 for i in (1, 2)] for k in ("mean", "median", "max")}
+    done = np.isfinite(np.asarray(ex.gain, float))
+    return {"exploitability_n": int(np.asarray(ex.gain).shape[0]),
+            "exploitability_mean": stats["mean"], "exploitability_median": stats["median"],
+            "exploitability_max": stats["max"],
+            "exploitability_failed": int(np.count_nonzero(done & ~np.asarray(ex.success,
+                                                                             bool))),
+            "exploitability_solver": sorted({str(v) for v in np.asarray(ex.method)[done]}),
+            "exploitability_s": float(seconds)}
+
+
 def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy],
              out_dir: str | Path, *, dt: float = 0.005, n_states: int | None = None,
              n_gap: int | None = None, n_figure_states: int = 4, n_guided: int = 20,
              guided_method: str | None = None,
              temperature_methods: dict[str, tuple[SwarmGame, Policy]] | None = None,
              temperature_alpha: float | None = 20.0, open_loop_replay: bool = False,
-             budgets: dict[str, Any] | None = None,
+             n_exploitability: int = 0, budgets: dict[str, Any] | None = None,
              progress: bool | None = None) -> dict[str, Any]:
     """Compare ``methods`` with the dataset's certified ground truth and write the report.
 
@@ -139,14 +183,33 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
     open_loop_replay : bool
         Add the method "open-loop replay": the certified schedules played through the
         same feedback simulator (shows the simulator's discretization error).
+    n_exploitability : int
+        Exploitability of each feedback method (:func:`swarmocp.exploit.exploitability`:
+        each player's best payoff against the opponent's feedback law, the opponent
+        reacting, minus its closed-loop payoff) on the first ``n_exploitability``
+        certified states used (default 0: not computed; it costs a best-response search
+        per state and player). Each state's certified open-loop schedule, and on the
+        Nash-gap states the open-loop best responses of the feedback-gap lower bound,
+        are tried as deviations too, so it is never below that lower bound.
     budgets : dict, optional
         Training budgets to state in the report (``swarmocp reproduce`` passes them).
+
+    Raises
+    ------
+    ValueError
+        Before any work, for a dataset without certified states, no method, an ``out_dir``
+        that is a file, or ``n_exploitability`` not an integer in ``[0, states used]``.
     """
 
+    _check_count("n_exploitability", n_exploitability)
     ds = dataset if isinstance(dataset, GroundTruthDataset) else load_dataset(dataset)
     label = (ds.path or "<memory>") if isinstance(dataset, GroundTruthDataset) else str(dataset)
     if not np.any(ds.done & ds.certified):
         raise ValueError(f"the dataset {label} has no certified samples to validate against")
+    n_used = states_used(ds, n_states)
+    if n_exploitability > n_used:
+        raise ValueError(f"`n_exploitability` must be at most the number of certified states "
+                         f"used ({n_used}); got {n_exploitability}")
     if not methods and not open_loop_replay:
         raise ValueError("no method to validate: pass at least one (--pinn, --nashq, or "
                          "--open-loop / open_loop_replay=True)")
@@ -160,7 +223,8 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
                          n_figure_states=n_figure_states, n_guided=n_guided,
                          guided_method=guided_method, temperature_methods=temperature_methods,
                          temperature_alpha=temperature_alpha, open_loop_replay=open_loop_replay,
-                         budgets=budgets, progress=progress)
+                         n_exploitability=int(n_exploitability), budgets=budgets,
+                         progress=progress)
     except BaseException:
         if created and not any(out.iterdir()):
             shutil.rmtree(out, ignore_errors=True)
@@ -168,14 +232,27 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
 
 
 #: Columns of ``per_state.csv`` for a game of ``M`` regions (``{v}`` runs over 1..M).
+#: ``exploitability_1``, ``exploitability_2`` (player 1's and 2's gain) and
+#: ``exploitability_s`` (seconds, both players) are empty where not computed.
 PER_STATE_COLUMNS = ("method", "state", "x1_{v}", "x2_{v}", "V1_hat", "V2_hat", "V1_true",
-                     "V2_true", "nash_gap", "certificate")
+                     "V2_true", "nash_gap", "certificate", "exploitability_1",
+                     "exploitability_2", "exploitability_s")
+
+
+def _header(M: int) -> list[str]:
+    return [c.format(v=v + 1) for c in PER_STATE_COLUMNS
+            for v in (range(M) if "{v}" in c else [0])]
+
+
+def _num(v: Any) -> str:
+    """A CSV number (10 significant digits); empty for a value not computed (None, NaN)."""
+    return "" if v is None or not math.isfinite(float(v)) else f"{float(v):.10g}"
 
 
 def _validate(ds: GroundTruthDataset, label: str, methods: dict[str, Policy], out: Path, *,
               dt, n_states, n_gap, n_figure_states, n_guided, guided_method,
-              temperature_methods, temperature_alpha, open_loop_replay, budgets,
-              progress) -> dict[str, Any]:
+              temperature_methods, temperature_alpha, open_loop_replay, n_exploitability,
+              budgets, progress) -> dict[str, Any]:
     from .._version import __version__
     from ..groundtruth import solve_open_loop
 
@@ -185,6 +262,7 @@ def _validate(ds: GroundTruthDataset, label: str, methods: dict[str, Policy], ou
     if n_states is not None:
         cert = cert[:n_states]
     gap_idx = cert if n_gap is None else cert[:n_gap]
+    expl_idx = cert[:n_exploitability]
     methods = dict(methods)
     if open_loop_replay:
         methods["open-loop replay"] = ScheduleBank([ds.schedule(int(i)) for i in cert],
@@ -258,9 +336,9 @@ def _validate(ds: GroundTruthDataset, label: str, methods: dict[str, Policy], ou
             m["value_error_vs_closed_loop_mean"] = _nan_list(np.abs(vnn - ev.payoffs).mean(0))
         metrics["methods"][name] = m
         for k, i in enumerate(cert):
-            per_state_rows.append([name, int(i), *ds.x1_0[i], *ds.x2_0[i], ev.payoffs[k, 0],
-                                   ev.payoffs[k, 1], Vt[k, 0], Vt[k, 1], gaps[k],
-                                   str(ds.certificate[i])])
+            per_state_rows.append([name, int(i), *[f"{float(v):.10g}" for v in (
+                *ds.x1_0[i], *ds.x2_0[i], ev.payoffs[k, 0], ev.payoffs[k, 1], Vt[k, 0],
+                Vt[k, 1], gaps[k])], str(ds.certificate[i])])
         # Figs. 4-5 and 6/8 for this method.
         sel = np.searchsorted(cert, fig_idx)
         tr = ev.trajectory
@@ -289,11 +367,19 @@ def _validate(ds: GroundTruthDataset, label: str, methods: dict[str, Policy], ou
         figures.value_error_figure(value_errors, game.name, out / "fig2_value_error.png")
         metrics["figures"]["fig2"] = "fig2_value_error.png"
 
-    # Open loop vs feedback, with a feedback Nash-gap lower bound.
+    # Open loop vs feedback, with a feedback Nash-gap lower bound, and the exploitability.
     olfb: dict[str, Any] = {}
+    gains: dict[str, np.ndarray] = {}  # method -> (S, 2) exploitability on expl_idx
+    expl_s: dict[str, np.ndarray] = {}
     for name, policy in methods.items():
         if isinstance(policy, ScheduleBank):
-            continue  # an open-loop replay has no feedback to compare
+            # an open-loop replay has no feedback to compare, nor a feedback law to exploit
+            metrics["methods"][name].update(_exploitability_metrics(None, 0.0))
+            if n_exploitability:
+                metrics["methods"][name]["exploitability_skipped"] = (
+                    "an open-loop replay is not a feedback policy (its open-loop Nash gap "
+                    "is nash_gap)")
+            continue
         ev = evals[name]
         k = gap_idx.size
         cands = []
@@ -311,6 +397,18 @@ def _validate(ds: GroundTruthDataset, label: str, methods: dict[str, Policy], ou
             cands[s].append(OpenLoopSchedule(times=r2.times, u1=r2.controls, u2=r2.controls))
         lb = _feedback_gap_lower_bound(game, policy, ds.x1_0[gap_idx], ds.x2_0[gap_idx],
                                        ev.payoffs[:k], cands, dt)
+        ex, ex_s = None, 0.0
+        if expl_idx.size:
+            # The lower bound's deviations where it has them (so exploitability >= it),
+            # else the certified open-loop schedule alone.
+            extra = [list(cands[s]) if s < len(cands) else
+                     [sch for sch in [ds.schedule(int(i))] if sch is not None]
+                     for s, i in enumerate(expl_idx)]
+            ex, ex_s = _exploitability(game, policy, ds.x1_0[expl_idx], ds.x2_0[expl_idx],
+                                       extra, dt, progress)
+            gains[name] = np.asarray(ex.gain, float)
+            expl_s[name] = np.nansum(np.asarray(ex.seconds, float), axis=1)
+        metrics["methods"][name].update(_exploitability_metrics(ex, ex_s))
         ol = Vt[:k]
         fbp = ev.payoffs[:k]
         l1 = np.abs(ev.trajectory.x1[:k, -1] - ds.x1[gap_idx, -1]).sum(-1) + np.abs(
@@ -321,15 +419,21 @@ def _validate(ds: GroundTruthDataset, label: str, methods: dict[str, Policy], ou
             "mean_final_l1_distance": _f(l1.mean()),
             "feedback_gap_lower_bound_mean": _f(lb.max(1).mean()),
             "feedback_gap_lower_bound_max": _f(lb.max()),
-            "label": "lower bound: best of the tried open-loop deviations (the certified "
-                     "open-loop strategy and open-loop best responses) while the opponent "
-                     "keeps its feedback policy",
+            "label": "lower bound from replayed open-loop deviations: the best of a few "
+                     "tried schedules (the certified open-loop strategy and open-loop best "
+                     "responses) while the opponent keeps its feedback policy; the "
+                     "exploitability searches all deviations and includes these",
         }
         key = name.lower().replace(" ", "-")
         figures.open_loop_feedback_figure(ol, fbp, game.name, name,
                                           out / f"open_loop_vs_feedback_{key}.png")
         metrics["figures"][f"olfb/{name}"] = f"open_loop_vs_feedback_{key}.png"
     metrics["open_loop_vs_feedback"] = olfb
+    metrics["exploitability"] = {"n": int(expl_idx.size), "states": expl_idx.tolist(),
+                                 "dt": dt}
+    if gains:
+        figures.exploitability_figure(gains, game.name, out / "fig_exploitability.png")
+        metrics["figures"]["exploitability"] = "fig_exploitability.png"
 
     # Policy-guided BVP study: closed-loop trajectories as initial guesses.
     gm = guided_method or next((n for n, p in methods.items() if hasattr(p, "value")),
@@ -393,11 +497,15 @@ def _validate(ds: GroundTruthDataset, label: str, methods: dict[str, Policy], ou
     metrics["wall_s"] = time.perf_counter() - t_start
     buf = io.StringIO(newline="")
     w = csv.writer(buf)
-    w.writerow(["method", "state", *[f"x1_{v + 1}" for v in range(M)],
-                *[f"x2_{v + 1}" for v in range(M)], "V1_hat", "V2_hat", "V1_true",
-                "V2_true", "nash_gap", "certificate"])
+    w.writerow(_header(M))
+    pos = {int(i): s for s, i in enumerate(expl_idx)}
     for row in per_state_rows:
-        w.writerow([row[0], row[1], *[f"{float(v):.10g}" for v in row[2:-1]], row[-1]])
+        s = pos.get(row[1])
+        g = gains.get(row[0])
+        if g is None or s is None:
+            w.writerow([*row, "", "", ""])
+        else:
+            w.writerow([*row, _num(g[s, 0]), _num(g[s, 1]), _num(expl_s[row[0]][s])])
     atomic_write_text(out / "per_state.csv", buf.getvalue())
     atomic_write_text(out / "metrics.json", json.dumps(_strict(metrics), indent=2) + "\n")
     render_report(metrics, out)
