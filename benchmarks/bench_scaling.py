@@ -462,10 +462,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.figure == "none" or not Path(args.replot).is_file():
             p.error("--replot needs an existing result file and a --figure path")
         return replot(Path(args.replot), Path(args.figure))
-    try:
-        graphs = [(name, *parse_graph(name)) for name in args.graphs.split(",") if name]
-    except (ValueError, TypeError) as exc:
-        p.error(str(exc))
+    if args.seed < 0:
+        p.error(f"--seed must be >= 0; got {args.seed}")
+    graphs = []
+    for name in filter(None, args.graphs.split(",")):
+        try:
+            graphs.append((name, *parse_graph(name)))
+        except (ValueError, TypeError) as exc:
+            p.error(str(exc) if str(exc).startswith("--graphs") else f"--graphs {name}: {exc}")
     if not graphs:
         p.error("--graphs: no graph given")
     if len({g[0] for g in graphs}) != len(graphs):
