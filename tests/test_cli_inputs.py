@@ -272,6 +272,8 @@ def test_binary_files_are_named(tmp_path, capsys):
      "argument --dt: must be a finite number > 0; got 0"),
     (["validate", "--data", "x.h5", "--out", "r", "--threads", "0"],
      "argument --threads: must be a positive integer or auto; got '0'"),
+    (["validate", "--data", "x.h5", "--out", "r", "--exploitability", "-1"],
+     "argument --exploitability: must be an integer >= 0; got -1"),
     (["solve", "--case", "two-region", "--random", "--tol", "-1"],
      "argument --tol: must be a finite number > 0; got -1"),
 ])
@@ -335,6 +337,29 @@ def test_failed_validate_leaves_no_empty_directory(tmp_path, capsys):
     _one_line(err)
     assert "no certified samples" in err
     assert not (tmp_path / "a").exists()
+
+
+def test_validate_refuses_more_exploitability_states_than_certified(tmp_path, capsys,
+                                                                   monkeypatch):
+    """Issue 19: `--exploitability N` beyond the certified states used exits 2 before work."""
+    data = tmp_path / "d.h5"
+    generate_dataset(so.get_case("two-region"), data, n=2, workers=1, progress=False)
+    import swarmocp.report as report
+
+    def boom(*a, **k):
+        raise AssertionError("validation started before --exploitability was checked")
+
+    monkeypatch.setattr(report, "validate", boom)
+    out = tmp_path / "r"
+    for argv, used in ((["--exploitability", "3"], 2),
+                       (["--exploitability", "2", "--n-states", "1"], 1)):
+        assert main(["validate", "--data", str(data), "--open-loop", "--out", str(out),
+                     *argv]) == 2
+        err = capsys.readouterr().err
+        _one_line(err)
+        assert (f"--exploitability must be at most the number of certified states used "
+                f"({used}); got {argv[1]}") in err
+        assert not out.exists()
 
 
 # ---------------------------------------------------------------------- item 6
