@@ -116,6 +116,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not out.parent.is_dir():
         p.error(f"--out {str(out)!r}: directory {str(out.parent)!r} does not exist")
     progress = not args.no_progress and sys.stderr.isatty()
+    meta = run_metadata(seed=args.seed, config=vars(args))  # the commit that runs, not later ones
 
     with tempfile.TemporaryDirectory(prefix="bench-dask-") as tmp:
         local, dask = Path(tmp) / "local.h5", Path(tmp) / "dask.h5"
@@ -131,7 +132,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             s_dask = generate_dataset(game, dask, scheduler=address, **kw)
         diffs = h5_differences(local, dask)
     result = {
-        "meta": run_metadata(seed=args.seed, config=vars(args)),
+        "meta": meta,
         "graph": {"name": args.graph, "M": game.n_vertices, "E": game.n_edges,
                   "alpha": game.alpha},
         "options": options,
