@@ -48,6 +48,7 @@ class CaseBudget:
     nashq_overrides: dict[str, Any] = field(default_factory=dict)
     n_gap: int | None = None
     n_guided: int = 10
+    n_exploitability: int = 0  # exploitability on the first N certified states (issue 19)
     temperature_from: str | None = None  # key of a hot variant whose PINN joins Fig. 7
     temperature_alpha: float | None = 20.0  # hot open-loop solves in Fig. 7 (None: skip)
     report: bool = True
@@ -61,17 +62,19 @@ def _quick() -> list[CaseBudget]:
     # measured at about 8 minutes on a quiet 2-core CPU.
     return [
         CaseBudget(key="two-region", case="two-region", n_states=1000,
-                   pinn_overrides={"steps": 30_000}, nashq=True, n_gap=100, n_guided=20),
+                   pinn_overrides={"steps": 30_000}, nashq=True, n_gap=100, n_guided=20,
+                   n_exploitability=50),
         CaseBudget(key="four-region-alpha20", case="four-region", alpha=20.0, n_states=20,
                    pinn_overrides={"steps": 6000}, report=False),
         CaseBudget(key="four-region", case="four-region", n_states=150,
                    pinn_overrides={"steps": 20_000}, nashq=True,
                    nashq_overrides={"episodes": 200}, n_gap=50, n_guided=20,
-                   temperature_from="four-region-alpha20"),
+                   n_exploitability=20, temperature_from="four-region-alpha20"),
         CaseBudget(key="four-region-alpha0.5", case="four-region", alpha=0.5, n_states=150,
                    pinn_overrides={"steps": 10_000}, n_gap=20, n_guided=0),
         CaseBudget(key="ten-region", case="ten-region", n_states=150, temperature_alpha=None,
-                   pinn_overrides={"steps": 3000}, n_gap=20, n_guided=10),
+                   pinn_overrides={"steps": 3000}, n_gap=20, n_guided=10,
+                   n_exploitability=10),
     ]
 
 
@@ -98,7 +101,7 @@ def _smoke() -> list[CaseBudget]:
     q = {"episodes": 2}
     return [
         CaseBudget(key="two-region", case="two-region", n_states=4, pinn_overrides=tiny,
-                   nashq=True, nashq_overrides=q, n_gap=2, n_guided=1),
+                   nashq=True, nashq_overrides=q, n_gap=2, n_guided=1, n_exploitability=1),
         CaseBudget(key="four-region-alpha20", case="four-region", alpha=20.0, n_states=2,
                    pinn_overrides=tiny, report=False),
         CaseBudget(key="four-region", case="four-region", n_states=3, pinn_overrides=tiny,
@@ -252,7 +255,8 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
 
                 _log(f"{b.key}: validation report")
                 metrics = validate(data, methods, report_dir, n_gap=b.n_gap,
-                                   n_guided=b.n_guided, temperature_methods=temp,
+                                   n_guided=b.n_guided, n_exploitability=b.n_exploitability,
+                                   temperature_methods=temp,
                                    temperature_alpha=b.temperature_alpha,
                                    budgets={"mode": mode, **{k: v for k, v in b.describe()
                                                            .items() if k != "key"}},
@@ -292,6 +296,10 @@ def _render_index(index: dict[str, Any], out: Path) -> None:
         for meth, r in m["methods"].items():
             rows.append([key, _fmt(alpha, 2), f"{meth}: mean V̂ − V (P1 / P2)",
                          _fmt(r["payoff_gap"]), _fmt(ref.get(meth), 4)])
+            if r.get("exploitability_n"):
+                rows.append([key, _fmt(alpha, 2),
+                             f"{meth}: exploitability mean P1 / P2 (n={r['exploitability_n']})",
+                             _fmt(r["exploitability_mean"]), "not measured"])
             rows.append([key, _fmt(alpha, 2), f"{meth}: Nash gap mean / max",
                          f"{_fmt(r['nash_gap_mean'])} / {_fmt(r['nash_gap_max'])}",
                          "not measured"])
