@@ -51,19 +51,30 @@ is kept for comparison.
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 from torch import nn
 
+from swarmocp._io import atomic_path, atomic_write_text
+from swarmocp.export import c_prefix
 from swarmocp.symbolic import symbolic
 
 from .network import MLP, ValueNetwork
 
-__all__ = ["casadi_policy", "casadi_value", "casadi_value_and_grad"]
+__all__ = ["casadi_policy", "casadi_value", "casadi_value_and_grad", "export_policy"]
 
 KINDS = ("MX", "SX")
+
+#: Version of the ``manifest.json`` that :func:`export_policy` writes (docs/outputs.md).
+POLICY_MANIFEST_VERSION = 1
 
 
 def _network(model: Any) -> ValueNetwork:
@@ -120,6 +131,31 @@ def _value_expr(net: ValueNetwork, t: Any, x1: Any, x2: Any) -> Any:
     return ca.vertcat(g1, g2) + tau / T * raw
 
 
+def _functions(model: Any, kind: str, prefix: str = "") -> dict[str, ca.Function]:
+    """All four functions from one value expression; ``prefix`` is prepended to their names."""
+    net, t, x1, x2, sym = _symbols(model, kind)
+    fns = symbolic(net.game)
+    V = _value_expr(net, t, x1, x2)
+    d1, d2 = ca.jacobian(V, x1), ca.jacobian(V, x2)
+    lam1, lam2 = d1[0, :].T, d2[1, :].T  # each player's own costate grad_{x_j} V_j
+    k = sym.sym("k")
+    txx = [t, x1, x2]
+    names = ["t", "x1", "x2"]
+    return {
+        "pinn_value": ca.Function(prefix + "pinn_value", txx, [V], names, ["V"]),
+        "pinn_value_and_grad": ca.Function(
+            prefix + "pinn_value_and_grad", txx, [V, d1, d2, ca.jacobian(V, t)], names,
+            ["V", "dV_dx1", "dV_dx2", "dV_dt"]),
+        "pinn_policy": ca.Function(
+            prefix + "pinn_policy", txx, [fns.bang_bang(x1, lam1), fns.bang_bang(x2, lam2)],
+            names, ["u1", "u2"]),
+        "pinn_policy_smooth": ca.Function(
+            prefix + "pinn_policy_smooth", [*txx, k],
+            [fns.smoothed_control(x1, lam1, k), fns.smoothed_control(x2, lam2, k)],
+            [*names, "k"], ["u1", "u2"]),
+    }
+
+
 def casadi_value(model: Any, *, kind: str = "MX") -> ca.Function:
     """The network's values as ``pinn_value(t, x1, x2) -> V``.
 
@@ -146,11 +182,7 @@ def casadi_value_and_grad(model: Any, *, kind: str = "MX") -> ca.Function:
     ``grad V_{i+1}``, last column 0 as in :meth:`PINNModel.value_and_grad`)
     and ``dV_dt`` (2 x 1).
     """
-    net, t, x1, x2, _ = _symbols(model, kind)
-    V = _value_expr(net, t, x1, x2)
-    return ca.Function("pinn_value_and_grad", [t, x1, x2],
-                       [V, ca.jacobian(V, x1), ca.jacobian(V, x2), ca.jacobian(V, t)],
-                       ["t", "x1", "x2"], ["V", "dV_dx1", "dV_dx2", "dV_dt"])
+    return _functions(model, kind)["pinn_value_and_grad"]
 
 
 def casadi_policy(model: Any, *, smooth: bool, kind: str = "MX") -> ca.Function:
@@ -174,16 +206,88 @@ def casadi_policy(model: Any, *, smooth: bool, kind: str = "MX") -> ca.Function:
     """
     if not isinstance(smooth, bool):
         raise ValueError(f"`smooth` must be True or False; got {smooth!r}")
-    net, t, x1, x2, sym = _symbols(model, kind)
-    fns = symbolic(net.game)
-    V = _value_expr(net, t, x1, x2)
-    lam1 = ca.jacobian(V[0], x1).T  # player 1's own costate grad_{x1} V1
-    lam2 = ca.jacobian(V[1], x2).T
-    if not smooth:
-        return ca.Function("pinn_policy", [t, x1, x2],
-                           [fns.bang_bang(x1, lam1), fns.bang_bang(x2, lam2)],
-                           ["t", "x1", "x2"], ["u1", "u2"])
-    k = sym.sym("k")
-    return ca.Function("pinn_policy_smooth", [t, x1, x2, k],
-                       [fns.smoothed_control(x1, lam1, k), fns.smoothed_control(x2, lam2, k)],
-                       ["t", "x1", "x2", "k"], ["u1", "u2"])
+    return _functions(model, kind)["pinn_policy_smooth" if smooth else "pinn_policy"]
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def export_policy(model: Any, out_dir: str | Path, *, model_path: str | Path | None = None,
+                  kind: str = "MX") -> dict[str, Any]:
+    """Write the model's four CasADi functions to ``out_dir``.
+
+    Files written (docs/outputs.md, ``swarmocp export-policy``):
+
+    - ``pinn_value.casadi``, ``pinn_value_and_grad.casadi``, ``pinn_policy.casadi``,
+      ``pinn_policy_smooth.casadi``: ``casadi.Function.load`` gives them back;
+    - ``<case>_pinn_policy.c`` and ``.h``: their C code, symbols
+      ``<case>_<function>`` (CasADi's calling convention, as :mod:`swarmocp.export`);
+    - ``game.toml`` and ``manifest.json`` (inputs and outputs with shapes, the
+      model file's SHA-256, the network's settings).
+
+    Existing files of the same names are overwritten (as ``swarmocp export``);
+    other files are left alone. Returns the manifest.
+
+    Parameters
+    ----------
+    model : PINNModel
+    out_dir : path
+        Created if missing; must not be an existing file.
+    model_path : path, optional
+        The model file the model was loaded from (hashed into the manifest).
+    kind : {"MX", "SX"}
+    """
+    from swarmocp._version import __version__
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"`out_dir` {str(out)!r} exists and is not a directory")
+    net = _network(model)
+    game = net.game
+    base = c_prefix(game)  # before anything is created
+    prefix = base + "_"
+    cname = f"{base}_pinn_policy"
+    fns = _functions(model, kind)
+    prefixed = _functions(model, kind, prefix)
+    dtype = str(next(net.parameters()).dtype).removeprefix("torch.")
+    manifest: dict[str, Any] = {
+        "version": POLICY_MANIFEST_VERSION, "swarmocp_version": __version__, "game": game.name,
+        "model": None if model_path is None else str(model_path),
+        "model_sha256": None if model_path is None else _sha256(Path(model_path)),
+        "network": {"width": net.mlp.out.in_features, "depth": len(net.mlp.hidden),
+                    "terminal": net.terminal, "share_players": net.share_players,
+                    "dtype": dtype},
+        "kind": kind, "c_source": f"{cname}.c", "c_header": f"{cname}.h", "c_prefix": prefix,
+        "functions": {}}
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        cg = ca.CodeGenerator(f"{cname}.c", {"with_header": True})
+        for name, fn in fns.items():
+            with atomic_path(out / f"{name}.casadi") as tmp:
+                fn.save(str(tmp))
+            cg.add(prefixed[name])
+            manifest["functions"][name] = {
+                "c_symbol": prefix + name,
+                "inputs": {fn.name_in(i): list(fn.size_in(i)) for i in range(fn.n_in())},
+                "outputs": {fn.name_out(i): list(fn.size_out(i)) for i in range(fn.n_out())},
+            }
+        tmpdir = Path(tempfile.mkdtemp(prefix=".export-", dir=out))
+        try:
+            cg.generate(str(tmpdir) + "/")
+            for f in sorted(tmpdir.iterdir()):
+                os.replace(f, out / f.name)
+        finally:
+            shutil.rmtree(tmpdir, ignore_errors=True)
+        atomic_write_text(out / "game.toml", game.to_toml())
+        atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=2) + "\n")
+    except BaseException:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    return manifest

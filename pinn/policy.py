@@ -106,10 +106,10 @@ class PINNModel:
     def casadi_law(self) -> Any:
         """The smoothed feedback law as ``casadi.Function`` ``law(t, x1, x2, k) -> (u1, u2)``.
 
-        :func:`pinn.casadi_model.casadi_policy` with ``smooth=True``, built once and
-        cached on the model (from the weights at the first call). Having this method is what marks a policy as
-        CasADi-expressible (the exploitability solver checks ``hasattr(policy,
-        "casadi_law")``).
+        :func:`pinn.casadi_model.casadi_policy` with ``smooth=True``, built once (from
+        the weights at the first call) and cached on the model. Having this method is
+        what marks a policy as CasADi-expressible (the exploitability solver checks
+        ``hasattr(policy, "casadi_law")``).
         """
         law = self.__dict__.get("_casadi_law")
         if law is None:

@@ -21,8 +21,8 @@ __all__ = ["CLIError", "build_parser", "entry_point", "main"]
 
 #: Subcommand modules, in ``--help`` order. Optional-dependency commands
 #: import torch and friends inside ``run`` only.
-COMMANDS = ("cases", "show", "export", "solve", "dataset", "train_pinn", "train_nashq", "validate",
-            "reproduce", "audit")
+COMMANDS = ("cases", "show", "export", "export_policy", "solve", "dataset", "train_pinn",
+            "train_nashq", "validate", "reproduce", "audit")
 
 
 class _Parser(argparse.ArgumentParser):
