@@ -149,7 +149,25 @@ def _pad_alt(t: torch.Tensor | None, like: torch.Tensor, K: int) -> torch.Tensor
     return out
 
 
-def supervision_from_dataset(dataset: Any, game: Any | None = None) -> Supervision:
+def _restrict(points: dict[str, np.ndarray], alternatives: dict[str, np.ndarray],
+              samples: range) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """The points (and alternatives) of the samples ``samples.start <= i < samples.stop``."""
+    def keep(owner: Any) -> np.ndarray:
+        owner = np.asarray(owner, np.int64)
+        return (owner >= samples.start) & (owner < samples.stop)
+
+    m = keep(points.get("sample", np.zeros(0)))
+    pts = {k: np.asarray(v)[m] for k, v in points.items()}
+    alts: dict[str, np.ndarray] = {}
+    if alternatives.get("sample") is not None and np.asarray(alternatives["sample"]).size:
+        am = keep(alternatives["sample"])
+        alts = {k: np.asarray(alternatives[k])[am]
+                for k in ("sample", "x1", "x2", "lam1", "lam2", "payoffs")}
+    return pts, alts
+
+
+def supervision_from_dataset(dataset: Any, game: Any | None = None, *,
+                             samples: range | None = None) -> Supervision:
     """Supervision from ground-truth datasets (paths or loaded ``GroundTruthDataset`` objects).
 
     ``dataset`` is one dataset or a list/tuple of them (e.g. several seeds of
@@ -157,6 +175,9 @@ def supervision_from_dataset(dataset: Any, game: Any | None = None) -> Supervisi
     order given. Every dataset must hold the same game (and ``game``, if given).
     Non-selected certified equilibria stored in a dataset (format version 2)
     come along as the ``alt_*`` targets of the points of their sample.
+    ``samples`` (a ``range`` of sample indices, step 1) keeps only the points of
+    those samples of every dataset: how :mod:`pinn.recipe` trains on one block of
+    a pool whose other blocks are its validation and held-out states.
 
     Raises
     ------
@@ -184,12 +205,16 @@ def supervision_from_dataset(dataset: Any, game: Any | None = None) -> Supervisi
             raise ValueError(f"{label}: its game differs from the first dataset's (graph, "
                              f"horizon and alpha must be equal)")
         first_toml = toml
-        part = supervision_from_points(item.points)
-        alts = getattr(item, "alternatives", None) or {}
+        points, alts = item.points, getattr(item, "alternatives", None) or {}
+        if samples is not None:
+            points, alts = _restrict(points, alts, samples)
+        part = supervision_from_points(points)
         if alts.get("sample") is not None and alts["sample"].size:
-            part = _with_alternatives(part, item.points, alts)
+            part = _with_alternatives(part, points, alts)
         parts.append(part)
     sup = parts[0] if len(parts) == 1 else _concat(parts)
     if len(sup) == 0:
-        raise ValueError("dataset has no certified pure-equilibrium samples to supervise with")
+        where = "" if samples is None else f" among samples {samples.start}..{samples.stop - 1}"
+        raise ValueError(f"dataset has no certified pure-equilibrium samples to supervise "
+                         f"with{where}")
     return sup

@@ -76,9 +76,13 @@ class Selection:
                             "train_time_s": s.train_time_s} for s in self.scores]}
 
 
-def validation_states(dataset: Any, game: Any, n: int | None = None
+def validation_states(dataset: Any, game: Any, n: int | None = None, *,
+                      samples: range | None = None
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Initial states and certified values ``(x1, x2, V)`` of a dataset (path or loaded).
+
+    ``samples`` (a ``range`` of sample indices) keeps only those rows, e.g. the
+    validation block of a recipe pool; ``n`` then counts within it.
 
     Raises
     ------
@@ -95,9 +99,14 @@ def validation_states(dataset: Any, game: Any, n: int | None = None
                          f"{game.name!r} (graph, horizon and alpha must be equal)")
     if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
         raise ValueError(f"`n` (validation states) must be a positive integer; got {n!r}")
-    keep = np.flatnonzero(dataset.done & dataset.certified)[:n]
+    ok = dataset.done & dataset.certified
+    if samples is not None:
+        rows = np.arange(ok.size)
+        ok = ok & (rows >= samples.start) & (rows < samples.stop)
+    keep = np.flatnonzero(ok)[:n]
     if keep.size == 0:
-        raise ValueError(f"{label} has no certified samples")
+        where = "" if samples is None else f" among samples {samples.start}..{samples.stop - 1}"
+        raise ValueError(f"{label} has no certified samples{where}")
     return dataset.x1_0[keep], dataset.x2_0[keep], dataset.payoffs[keep]
 
 
@@ -117,7 +126,8 @@ def train_best_of(game: Any, config: PINNConfig, seeds: Sequence[int], *,
                   validation: Any, n_validation: int | None = None,
                   data: Supervision | None = None, dt: float = 0.01,
                   checkpoint: str | Path | None = None, resume: bool = False,
-                  progress: bool | None = None) -> Selection:
+                  progress: bool | None = None, validation_samples: range | None = None,
+                  workers: int = 1) -> Selection:
     """Train ``config`` once per seed and keep the best closed loop on ``validation``.
 
     Parameters
@@ -131,6 +141,12 @@ def train_best_of(game: Any, config: PINNConfig, seeds: Sequence[int], *,
         the chosen model will be evaluated on.
     n_validation : int, optional
         Use only the first ``n_validation`` certified states.
+    validation_samples : range, optional
+        Use only these rows of ``validation`` (:func:`validation_states`).
+    workers : int
+        Train up to this many seeds at once, each in its own process on one
+        torch thread (``spawn``; the chosen seed's ``result`` is then ``None``).
+        On a 2-core machine two seeds take about the time of one.
     dt : float
         Closed-loop simulator step.
     checkpoint : path, optional
@@ -147,10 +163,14 @@ def train_best_of(game: Any, config: PINNConfig, seeds: Sequence[int], *,
                         for s in seeds) or len(set(seeds)) != len(seeds):
         raise ValueError(f"`seeds` must be distinct non-negative integers (at least one); got "
                          f"{seeds!r}")
-    x1, x2, V = validation_states(validation, game, n_validation)
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"`workers` must be a positive integer; got {workers!r}")
+    x1, x2, V = validation_states(validation, game, n_validation, samples=validation_samples)
     t0 = time.perf_counter()
     best: tuple[float, Any, TrainResult | None, int] | None = None
     scores = []
+    parallel = _train_parallel(game, config, seeds, data, checkpoint, resume, workers,
+                               progress) if workers > 1 and len(seeds) > 1 else {}
     with use_threads(config.threads):  # the closed-loop scoring too
         for s in seeds:
             cfg = config.replace(seed=int(s))
@@ -159,7 +179,9 @@ def train_best_of(game: Any, config: PINNConfig, seeds: Sequence[int], *,
                 base = f"{checkpoint}.seed{int(s)}"
                 ckpt, done = Path(base), Path(f"{base}.pt")
             res: TrainResult | None = None
-            if resume and done is not None and done.exists():
+            if int(s) in parallel:
+                model, train_time = load_model(parallel[int(s)][0]), parallel[int(s)][1]
+            elif resume and done is not None and done.exists():
                 model = load_model(done)
                 if (model.config.training_json() != cfg.training_json()
                         or model.game.to_toml() != game.to_toml()):
@@ -179,5 +201,72 @@ def train_best_of(game: Any, config: PINNConfig, seeds: Sequence[int], *,
             if best is None or score < best[0]:
                 best = (score, model, res, int(s))
     assert best is not None
+    for path, _, tmp in parallel.values():
+        if tmp:
+            Path(path).unlink(missing_ok=True)
     return Selection(model=best[1], result=best[2], seed=best[3], scores=tuple(scores),
                      wall_time_s=time.perf_counter() - t0)
+
+
+def _train_one(game_toml: str, config_json: str, data: Supervision | None, ckpt: str | None,
+               resume: bool, out: str) -> float:
+    """One seed's training in a worker process: writes the model to ``out``, returns seconds."""
+    import json
+
+    from swarmocp.game import SwarmGame
+
+    game = SwarmGame.from_toml_string(game_toml)
+    cfg = PINNConfig.from_dict(json.loads(config_json))
+    res = train(game, cfg, data=data, checkpoint=ckpt, resume=resume, progress=False)
+    res.model().save(out)
+    return res.wall_time_s
+
+
+def _train_parallel(game: Any, config: PINNConfig, seeds: Sequence[int],
+                    data: Supervision | None, checkpoint: str | Path | None, resume: bool,
+                    workers: int, progress: bool | None) -> dict[int, tuple[str, float, bool]]:
+    """Train the seeds not finished yet in ``workers`` processes (one torch thread each).
+
+    Returns seed -> (model file, train seconds, whether the file is temporary).
+    """
+    import tempfile
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    todo, out = [], {}
+    tmpdir = None
+    for s in seeds:
+        cfg = config.replace(seed=int(s), threads=1)
+        if checkpoint is not None:
+            base = f"{checkpoint}.seed{int(s)}"
+            if resume and Path(f"{base}.pt").exists():
+                continue  # loaded (and checked) by the caller
+            ckpt, done, tmp = base, f"{base}.pt", False
+            res_ckpt = bool(resume and Path(base).exists())
+        else:
+            tmpdir = tmpdir or tempfile.mkdtemp(prefix="pinn-seeds-")
+            ckpt, done, tmp, res_ckpt = None, str(Path(tmpdir) / f"seed{int(s)}.pt"), True, False
+        todo.append((int(s), cfg, ckpt, done, tmp, res_ckpt))
+    if not todo:
+        return {}
+    data_cpu = data.to(_cpu_device(), _dtype(config)) if data is not None else None
+    with ProcessPoolExecutor(max_workers=min(workers, len(todo)),
+                             mp_context=get_context("spawn")) as pool:
+        futs = {s: (pool.submit(_train_one, game.to_toml(), cfg.to_json(), data_cpu, ckpt,
+                                res_ckpt, done), done, tmp)
+                for s, cfg, ckpt, done, tmp, res_ckpt in todo}
+        for s, (fut, done, tmp) in futs.items():
+            out[s] = (done, float(fut.result()), tmp)
+    return out
+
+
+def _cpu_device() -> Any:
+    import torch
+
+    return torch.device("cpu")
+
+
+def _dtype(config: PINNConfig) -> Any:
+    from swarmocp._torch import resolve_dtype
+
+    return resolve_dtype(config.dtype)

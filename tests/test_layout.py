@@ -117,12 +117,13 @@ INTERNAL: dict[str, list[list[str]]] = {
         ["swarmocp.cli"],
     ],
     "pinn": [
-        ["pinn.config", "pinn.coords", "pinn.ops", "pinn.data"],
+        ["pinn.config", "pinn.coords", "pinn.ops", "pinn.data", "pinn._cache"],
         ["pinn.network"],
         ["pinn.residual", "pinn.casadi_model"],
         ["pinn.policy"],
         ["pinn.train"],
         ["pinn.select"],
+        ["pinn.recipe"],
         ["pinn"],
     ],
     "nashq": [
@@ -297,11 +298,12 @@ SWARMOCP_ALL = [
 ]
 
 PINN_ALL = [
-    "PRESETS", "FunctionValue", "HJIResidual", "PINNConfig", "PINNModel", "Selection",
-    "Supervision", "TorchOps", "TrainResult", "ValidationScore", "ValueEval", "ValueNetwork",
-    "casadi_policy", "casadi_value", "casadi_value_and_grad", "hji_residual", "horizon_schedule",
-    "load_config", "load_model", "lr_schedule", "nash_controls", "preset", "sample_points",
-    "supervision_from_dataset", "torch_algebra", "train", "train_best_of",
+    "PRESETS", "RECIPES", "FunctionValue", "HJIResidual", "PINNConfig", "PINNModel", "Recipe",
+    "RecipeResult", "Selection", "Supervision", "TorchOps", "TrainResult", "ValidationScore",
+    "ValueEval", "ValueNetwork", "casadi_policy", "casadi_value", "casadi_value_and_grad",
+    "default_recipe", "hji_residual", "horizon_schedule", "load_config", "load_model",
+    "lr_schedule", "nash_controls", "preset", "sample_points", "supervision_from_dataset",
+    "torch_algebra", "train", "train_best_of", "train_recipe",
 ]
 
 NASHQ_ALL = [

@@ -40,9 +40,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "save it (weights, game and config in one safe file) for use as a policy. See "
         "docs/pinn.md.")
     add_game_options(p)
-    p.add_argument("--config", default="quick", metavar="PRESET|FILE.toml",
-                   help="preset (quick, paper) or a TOML file overriding a preset "
-                   "(default: quick)")
+    p.add_argument("--recipe", choices=("default",),
+                   help="the default recipe (what runs when no --config is given): certified "
+                   "ground truth from the project's solver, cached by content, sized by the "
+                   "graph; hybrid HJI + data loss; the better of two seeds on validation "
+                   "states; prints the held-out accuracy (docs/pinn.md, 'The default recipe')")
+    p.add_argument("--config", default=None, metavar="PRESET|FILE.toml",
+                   help="expert mode: a preset (quick, paper) or a TOML file overriding a "
+                   "preset, trained as given (no ground truth unless --data)")
+    p.add_argument("--cache-dir", metavar="DIR",
+                   help="recipe ground-truth cache (default: $SWARMOCP_CACHE, else "
+                   "~/.cache/swarmocp)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="recipe: dataset worker processes and seeds trained at once "
+                   "(default: the usable cores)")
     p.add_argument("--data", metavar="DATASET.h5", action="append",
                    help="ground-truth dataset for the supervised/hybrid loss terms "
                    "(repeat to concatenate several datasets of the same game)")
@@ -79,9 +90,34 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
+def _recipe_conflicts(args: argparse.Namespace) -> None:
+    """Options of the expert path that the recipe does not take (refused before any work)."""
+    if args.config is not None:
+        raise ValueError("give --recipe or --config, not both")
+    for flag, value in (("--data", args.data), ("--seeds", args.seeds),
+                        ("--validation", args.validation), ("--validation-n", args.validation_n),
+                        ("--log", args.log)):
+        if value is not None:
+            raise ValueError(f"{flag} belongs to --config training; the recipe makes its own "
+                             "ground truth, seeds and validation (drop it, or give --config)")
+
+
 def run(args: argparse.Namespace) -> int:
     check_training_outputs(args)  # writable --out/--checkpoint/--log, --steps >= 1: before work
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be an integer >= 1; got {args.workers}")
+    use_recipe = args.recipe is not None or (args.config is None and args.data is None
+                                             and args.seeds is None)
+    if use_recipe:
+        _recipe_conflicts(args)
+    elif args.cache_dir is not None or args.workers is not None:
+        raise ValueError("--cache-dir and --workers apply to the recipe, not to --config "
+                         "training")
     require_torch("train-pinn", "pinn")
+    if use_recipe:
+        return _run_recipe(args)
+    if args.config is None:
+        args.config = "quick"
     from pinn import load_config, supervision_from_dataset, train
     from swarmocp._torch import apply_threads
 
@@ -142,4 +178,36 @@ def run(args: argparse.Namespace) -> int:
         print(f"trained {game.name!r} for {result.steps} steps on {result.device} in "
               f"{result.wall_time_s:.1f} s (final loss {summary['final_loss']:.3g}); "
               f"model written to {args.out}")
+    return 0
+
+
+def _run_recipe(args: argparse.Namespace) -> int:
+    import sys
+
+    from pinn.recipe import default_recipe, train_recipe
+    from swarmocp._torch import apply_threads
+
+    game = game_from_args(args)
+    recipe = default_recipe(game)
+    changes = {k: getattr(args, k) for k in ("steps", "threads") if getattr(args, k) is not None}
+    if args.device is not None:
+        changes["device"] = args.device
+    if args.seed is not None:
+        recipe = recipe.replace(seeds=(args.seed,))
+    if changes:
+        recipe = recipe.replace(config=changes)
+    print(recipe.describe(), file=sys.stderr)
+    print(f"rule: {recipe.rule}", file=sys.stderr)
+    apply_threads(recipe.config.threads)
+    ckpt = args.checkpoint or (args.out + ".ckpt")
+    progress = False if args.no_progress else None
+    res = train_recipe(game, recipe, cache_dir=args.cache_dir, workers=args.workers,
+                       checkpoint=ckpt, resume=args.resume, progress=progress)
+    res.model.save(args.out)
+    if args.json:
+        print_json({"model": args.out, "game": game.name, **res.to_dict()})
+        return 0
+    print(res.stage_table())
+    print(f"model written to {args.out} (recipe {recipe.name!r}, seed {res.seed})")
+    print(res.accuracy_line())
     return 0

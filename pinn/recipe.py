@@ -1,0 +1,316 @@
+"""The default recipe: one command from a game to a validated PINN, sized by the graph.
+
+:func:`default_recipe` derives every size from the graph (``M`` vertices)
+by one rule (docs/pinn.md, "The default recipe", with the measurements
+behind it); :func:`train_recipe` runs it:
+
+1. **Ground truth**: one certified pool of ``n_test + n_validation + n_train``
+   states per game (:func:`pinn._cache.ground_truth_pool`: the project's
+   solver via :func:`swarmocp.dataset.generate_dataset`, parallel, resumable,
+   cached by content). The pool is split by index into three disjoint blocks:
+   held-out states ``[0, n_test)``, validation states ``[n_test, n_test +
+   n_validation)``, training trajectories after them.
+2. **Training**: the hybrid HJI + data loss (values, own costates and
+   switching functions of the training trajectories), once per seed, seeds in
+   parallel processes where there are cores.
+3. **Selection**: the seed whose closed loop does best on the validation
+   block (:func:`pinn.train_best_of`).
+4. **Held-out accuracy**: the kept model's closed loop from every certified
+   held-out state: ``mean(V̂_i - V_i)`` per player and its standard error.
+
+Every stage's wall and CPU time is recorded (:attr:`RecipeResult.stages`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._cache import _cpu, ground_truth_pool
+from .config import PINNConfig
+from .data import supervision_from_dataset
+from .select import train_best_of, validation_score, validation_states
+from .train import train
+
+__all__ = ["RECIPES", "Recipe", "RecipeResult", "default_recipe", "train_recipe"]
+
+RECIPES = ("default",)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Recipe:
+    """Everything a recipe run does: the PINN config, the pool and its split, the seeds.
+
+    Attributes
+    ----------
+    config : PINNConfig
+        The training settings (``seed`` is replaced by each of ``seeds``).
+    n_train, n_validation, n_test : int
+        Pool blocks: training trajectories (0: HJI loss only), validation
+        states for the choice among seeds (0: no choice, the first seed is
+        kept), held-out states for the final accuracy (>= 1).
+    seeds : tuple of int
+        Training seeds (distinct, >= 0).
+    pool_seed : int
+        Sampling seed of the pool's initial states.
+    grid_intervals : int
+        Time grid of the stored trajectories.
+    solver_options : dict
+        Options of :func:`swarmocp.solve_open_loop` (default: its defaults).
+    name : str
+        Which recipe (``"default"``, or ``"custom"`` after changes).
+    rule : str
+        How the sizes followed from the graph (printed by the CLI).
+    """
+
+    config: PINNConfig
+    n_train: int
+    n_validation: int
+    n_test: int
+    seeds: tuple[int, ...] = (0, 1)
+    pool_seed: int = 0
+    grid_intervals: int = 100
+    solver_options: dict[str, Any] = field(default_factory=dict)
+    name: str = "default"
+    rule: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.config, PINNConfig):
+            raise ValueError(f"`config` must be a PINNConfig; got {type(self.config).__name__}")
+        for key, low in (("n_train", 0), ("n_validation", 0), ("n_test", 1), ("pool_seed", 0),
+                         ("grid_intervals", 1)):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise ValueError(f"`{key}` must be an integer >= {low}; got {v!r}")
+        seeds = self.seeds
+        if (not isinstance(seeds, tuple) or not seeds or len(set(seeds)) != len(seeds)
+                or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds)):
+            raise ValueError(f"`seeds` must be a non-empty tuple of distinct integers >= 0; got "
+                             f"{seeds!r}")
+        if not isinstance(self.solver_options, dict):
+            raise ValueError(f"`solver_options` must be a dict; got {self.solver_options!r}")
+
+    @property
+    def n_pool(self) -> int:
+        """Samples of the ground-truth pool: held-out + validation + training."""
+        return self.n_test + self.n_validation + self.n_train
+
+    @property
+    def test_samples(self) -> range:
+        return range(0, self.n_test)
+
+    @property
+    def validation_samples(self) -> range:
+        return range(self.n_test, self.n_test + self.n_validation)
+
+    @property
+    def train_samples(self) -> range:
+        return range(self.n_test + self.n_validation, self.n_pool)
+
+    def replace(self, **changes: Any) -> Recipe:
+        """A copy with fields changed (``config`` may be a dict of config changes)."""
+        if isinstance(changes.get("config"), dict):
+            changes["config"] = self.config.replace(**changes["config"])
+        if changes and "name" not in changes:
+            changes["name"] = "custom"
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["config"] = self.config.to_dict()
+        d["seeds"] = list(self.seeds)
+        return d
+
+    def describe(self) -> str:
+        """One line: which recipe, the network and schedule, and the pool."""
+        c = self.config
+        return (f"recipe {self.name!r}: {c.width}x{c.depth} tanh, {c.steps} Adam steps"
+                f"{f' + {c.lbfgs_steps} L-BFGS' if c.lbfgs_steps else ''}, seeds "
+                f"{','.join(map(str, self.seeds))}; ground truth pool of {self.n_pool} states "
+                f"(train {self.n_train}, validation {self.n_validation}, held-out "
+                f"{self.n_test})")
+
+
+def default_recipe(game: Any) -> Recipe:
+    """The default recipe for ``game``: every size a function of its vertex count ``M``.
+
+    * network: 64 x 3 for ``M = 2``, else width 128 and depth 4 (``M <= 4``) or 5;
+    * Adam steps: ``1000 round(120 / M)``, clamped to [12k, 30k] (the per-step
+      cost grows about linearly with ``M``; 30k is where four regions stopped
+      improving, 12k met the ten-region target);
+    * training trajectories: none for ``M = 2`` (the HJI loss alone is exact
+      there), else ``8000 (4 / M)^4`` rounded to 100 and clamped to [200, 8000]
+      (through the measured 8000 at four and 200 at ten regions), with the
+      value, costate (weight 1) and switching-function (weight 100) terms;
+    * for ``M > 2`` the quick preset's sampling (batch 512, boundary-biased and
+      on-policy points), and up to ``M = 4`` a 500-iteration L-BFGS polish on
+      8192 points (measured there; its cost grows with ``M``);
+    * two seeds, 500 validation states to choose between them, 1000 held-out states.
+    """
+    m = int(game.n_vertices)
+    steps = min(30_000, max(12_000, 1000 * round(120 / m)))
+    if m <= 2:
+        cfg = PINNConfig(width=64, depth=3, steps=steps)
+        n_train = 0
+    else:
+        n_train = min(8000, max(200, 100 * round(80 * (4 / m) ** 4)))
+        cfg = PINNConfig(width=128, depth=4 if m <= 4 else 5, steps=steps, batch_size=512,
+                         boundary_fraction=0.3, rollout_every=100, rollout_fraction=0.4,
+                         costate_weight=1.0, switching_weight=100.0,
+                         lbfgs_steps=500 if m <= 4 else 0, lbfgs_batch=8192)
+    rule = (f"M = {m} regions, {game.n_edges} edges: {cfg.width}x{cfg.depth}, "
+            f"steps 1000*round(120/M) in [12k, 30k] = {steps}, training trajectories "
+            + ("0 (M = 2)" if m <= 2 else f"8000*(4/M)^4 in [200, 8000] = {n_train}"))
+    return Recipe(config=cfg, n_train=n_train, n_validation=500, n_test=1000, rule=rule)
+
+
+@dataclass(frozen=True)
+class RecipeResult:
+    """What :func:`train_recipe` returns.
+
+    Attributes
+    ----------
+    model : PINNModel
+        The kept seed's model.
+    recipe : Recipe
+    seed : int
+        The kept seed.
+    heldout_gap, heldout_stderr : ndarray, shape (2,)
+        ``mean(V̂_i - V_i)`` per player on the certified held-out states, and its
+        standard error.
+    n_heldout : int
+        Certified held-out states used.
+    scores : list of dict
+        Each seed's validation score (empty without a choice).
+    pool : dict
+        What the ground-truth cache did (path, key, reused, rebuilt, ...).
+    stages : dict
+        Stage name -> ``{"wall_s", "cpu_s"}`` (CPU of this process and its workers).
+    """
+
+    model: Any
+    recipe: Recipe
+    seed: int
+    heldout_gap: np.ndarray
+    heldout_stderr: np.ndarray
+    n_heldout: int
+    scores: list[dict[str, Any]]
+    pool: dict[str, Any]
+    stages: dict[str, dict[str, float]]
+
+    @property
+    def wall_s(self) -> float:
+        return float(sum(s["wall_s"] for s in self.stages.values()))
+
+    @property
+    def cpu_s(self) -> float:
+        return float(sum(s["cpu_s"] for s in self.stages.values()))
+
+    def accuracy_line(self) -> str:
+        """The final line the CLI prints: the measured held-out accuracy."""
+        g, se = self.heldout_gap, self.heldout_stderr
+        return (f"held-out accuracy: mean V̂ - V = {g[0]:+.4f} / {g[1]:+.4f} per player "
+                f"(standard error {max(se):.4f}) on {self.n_heldout} held-out certified states")
+
+    def stage_table(self) -> str:
+        rows = [f"{'stage':<14} {'wall s':>9} {'CPU s':>9}"]
+        rows += [f"{k:<14} {v['wall_s']:>9.1f} {v['cpu_s']:>9.1f}" for k, v in self.stages.items()]
+        rows.append(f"{'total':<14} {self.wall_s:>9.1f} {self.cpu_s:>9.1f}")
+        return "\n".join(rows)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"recipe": self.recipe.to_dict(), "seed": self.seed,
+                "heldout_mean_gap": self.heldout_gap.tolist(),
+                "heldout_stderr": self.heldout_stderr.tolist(), "n_heldout": self.n_heldout,
+                "scores": self.scores, "stages": self.stages, "wall_s": self.wall_s,
+                "cpu_s": self.cpu_s,
+                "pool": {k: (str(v) if isinstance(v, Path) else v) for k, v in self.pool.items()}}
+
+
+class _Stage:
+    def __init__(self, stages: dict[str, dict[str, float]], name: str):
+        self.stages, self.name = stages, name
+
+    def __enter__(self) -> _Stage:
+        self.t, self.c = time.perf_counter(), _cpu()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stages[self.name] = {"wall_s": time.perf_counter() - self.t,
+                                  "cpu_s": _cpu() - self.c}
+
+
+def train_recipe(game: Any, recipe: Recipe | None = None, *,
+                 cache_dir: str | Path | None = None, workers: int | None = None,
+                 checkpoint: str | Path | None = None, resume: bool = False,
+                 progress: bool | None = None, log: Any = None) -> RecipeResult:
+    """Run ``recipe`` (default: :func:`default_recipe`) on ``game``.
+
+    Parameters
+    ----------
+    cache_dir : path, optional
+        Ground-truth cache (default :func:`pinn._cache.default_cache_dir`).
+    workers : int, optional
+        Dataset worker processes and seeds trained at once (default: the usable cores).
+    checkpoint : path, optional
+        Base name of the per-seed checkpoints and models (``BASE.seedS``,
+        ``BASE.seedS.pt``); with ``resume`` finished seeds are reused.
+    log : callable, optional
+        Receives one-line progress messages (default: stderr).
+    """
+    from swarmocp._torch import available_cores
+
+    recipe = recipe or default_recipe(game)
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise ValueError(f"`workers` must be a positive integer; got {workers!r}")
+    cores = workers or available_cores()
+    stages: dict[str, dict[str, float]] = {}
+    with _Stage(stages, "ground truth"):
+        pool = ground_truth_pool(game, recipe.n_pool, seed=recipe.pool_seed,
+                                 grid_intervals=recipe.grid_intervals,
+                                 options=recipe.solver_options, cache_dir=cache_dir,
+                                 workers=cores, progress=progress, log=log)
+    with _Stage(stages, "load"):
+        from swarmocp.dataset import load_dataset
+
+        ds = load_dataset(pool["path"])
+        data = (supervision_from_dataset(ds, game, samples=recipe.train_samples)
+                if recipe.n_train else None)
+        xt, yt, vt = validation_states(ds, game, samples=recipe.test_samples)
+    choose = recipe.n_validation > 0 and len(recipe.seeds) > 1
+    scores: list[dict[str, Any]] = []
+    if choose:
+        with _Stage(stages, "train+select"):
+            sel = train_best_of(game, recipe.config, list(recipe.seeds), validation=ds,
+                                validation_samples=recipe.validation_samples, data=data,
+                                checkpoint=checkpoint, resume=resume, progress=progress,
+                                workers=min(cores, len(recipe.seeds)))
+        model, seed = sel.model, sel.seed
+        scores = sel.to_dict()["scores"]
+        for sc in scores:
+            log(f"seed {sc['seed']}: validation mean V̂ - V {sc['mean_gap'][0]:+.4f} / "
+                f"{sc['mean_gap'][1]:+.4f}, trained in {sc['train_time_s']:.0f} s")
+        log(f"kept seed {seed}")
+    else:
+        with _Stage(stages, "train"):
+            seed = recipe.seeds[0]
+            ckpt = None if checkpoint is None else f"{checkpoint}.seed{seed}"
+            res = train(game, recipe.config.replace(seed=seed), data=data, checkpoint=ckpt,
+                        resume=bool(resume and ckpt and Path(ckpt).exists()),
+                        progress=progress)
+            model = res.model()
+    with _Stage(stages, "held-out"):
+        gap, se = validation_score(model, game, xt, yt, vt)
+    se = np.where(np.isfinite(se), se, math.nan)
+    return RecipeResult(model=model, recipe=recipe, seed=int(seed), heldout_gap=np.asarray(gap),
+                        heldout_stderr=np.asarray(se), n_heldout=int(xt.shape[0]),
+                        scores=scores, pool=dict(pool), stages=stages)
