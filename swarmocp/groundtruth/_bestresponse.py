@@ -458,20 +458,22 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
                 for k, r in enumerate(raw)]
     pv = np.array([p[0] for p in polished])
     best = polished[int(np.argmax(pv))]
-    # local optimization from the given starts, then the best distinct polished others
+    # local optimization from the given starts, then the best distinct polished others (an
+    # unpolished start is not optimized: its polished neighbours are better starts)
     order = list(range(n_given))
-    for k in np.argsort(-pv, kind="stable"):
+    ranked = [int(k) for k in np.argsort(-pv, kind="stable") if int(k) in chosen]
+    for k in ranked:
         if len(order) >= max(n_local, n_given):
             break
         if k in order or any(np.max(np.abs(polished[k][3] - polished[j][3])) < 1e-9
                              for j in order):
             continue
-        order.append(int(k))
-    for k in np.argsort(-pv, kind="stable"):  # fill up if final states coincide
+        order.append(k)
+    for k in ranked:  # fill up if final states coincide
         if len(order) >= max(n_local, n_given):
             break
         if k not in order:
-            order.append(int(k))
+            order.append(k)
     uniform = np.linspace(0.0, T, n_intervals + 1)
     local_values = [] if max_iter > 0 else [float(pv[k]) for k in order]
     for k in order if max_iter > 0 else []:

@@ -131,10 +131,10 @@ def _batched_flows(game: SwarmGame, C: np.ndarray) -> np.ndarray:
     delta = T / n
     N, M = C.shape
     cache: dict[bytes, int] = {}
-    table: list[np.ndarray] = []
+    Qs = np.empty((max(N, 16), M, M))  # the flows of the patterns met, grown by doubling
+    n_q = 0
     lam = np.array(C, dtype=float)
     steps = []
-    Qs = np.empty((0, M, M))
     for _ in range(n):
         pat = ((lam @ D) > 0) & active  # (N, E)
         packed = np.packbits(pat, axis=1)
@@ -143,15 +143,17 @@ def _batched_flows(game: SwarmGame, C: np.ndarray) -> np.ndarray:
         if new:
             pats = np.unpackbits(np.frombuffer(b"".join(new), dtype=np.uint8).reshape(
                 len(new), -1), axis=1, count=pat.shape[1]).astype(bool)
-            A = np.stack([g.generator(np.where(p, hi, lo)) for p in pats]) * delta
-            Q = expm_batch(A)
-            for k, q in zip(new, Q, strict=True):
-                cache[k] = len(table)
-                table.append(q)
-            Qs = np.stack(table)
+            if n_q + len(new) > Qs.shape[0]:
+                grown = np.empty((max(2 * Qs.shape[0], n_q + len(new)), M, M))
+                grown[:n_q] = Qs[:n_q]
+                Qs = grown
+            Qs[n_q:n_q + len(new)] = expm_batch(g.generator(np.where(pats, hi, lo)) * delta)
+            for i, k in enumerate(new):
+                cache[k] = n_q + i
+            n_q += len(new)
         idx = np.fromiter((cache[k] for k in keys), dtype=np.intp, count=N)
         steps.append(idx)
-        lam = np.einsum("nji,nj->ni", Qs[idx], lam)  # lam_k = Q^T lam_{k+1}
+        lam = np.matmul(lam[:, None, :], Qs[idx])[:, 0, :]  # lam_k = Q^T lam_{k+1}
     F = np.broadcast_to(np.eye(M), (N, M, M)).copy()
     for idx in reversed(steps):  # forward in time: the last backward step is the first
         F = Qs[idx] @ F
@@ -171,9 +173,15 @@ def _objective(game: SwarmGame, X: np.ndarray, Y: np.ndarray, w: np.ndarray
 
 def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, *,
                    bank: DirectionBank, n_basins: int = 4, n_iter: int = 40,
-                   directions: list[np.ndarray] | None = None, same_atol: float = 1e-7
-                   ) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray]]:
+                   directions: list[np.ndarray] | None = None, same_atol: float = 1e-7,
+                   anderson: int = 3) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray]]:
     """Local maxima of ``phi(X(c))`` found from the bank's best entries by the fixed-point map.
+
+    Each path iterates ``z <- G(z) = X(grad phi(z))`` on the final state ``z`` with
+    Anderson acceleration of depth ``anderson`` (0: the plain map): only the point
+    ``z`` at which the payoff gradient is taken is extrapolated, every value recorded is
+    that of an exact extremal ``X(c)`` (an admissible control). A step whose exact value
+    falls below the path's best restarts the acceleration from the best point.
 
     Parameters
     ----------
@@ -186,11 +194,13 @@ def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray
     n_basins : int
         Distinct best bank entries (by final state) refined by the fixed-point map.
     n_iter : int
-        Iterations of ``c <- grad phi(X(c))`` per basin.
+        Exact sweeps per basin.
     directions : list of ndarray, optional
         Extra starting costates, refined first.
     same_atol : float
         Final states closer than this (max norm) are the same point.
+    anderson : int
+        Depth of the Anderson acceleration (0: plain fixed-point iteration).
 
     Returns
     -------
@@ -216,21 +226,38 @@ def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray
     for c0 in starts:
         c = c0
         best: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
-        prev: np.ndarray | None = None
+        z: np.ndarray | None = None  # the point whose gradient gave c
+        hist_z: list[np.ndarray] = []
+        hist_g: list[np.ndarray] = []
         for _ in range(max(n_iter, 1)):
             t, u = extremal_control(game, c)
             xT = final_state(game, t, u, x0)
             v, gr = _objective(game, xT[None, :], Y, w)
-            if best is None or v[0] > best[0]:
+            improved = best is None or v[0] > best[0]
+            if improved:
                 best = (float(v[0]), t, u, xT)
-            if prev is not None and np.max(np.abs(xT - prev)) <= 1e-13:
+            if z is not None and np.max(np.abs(xT - z)) <= 1e-13:
                 break  # a fixed point
             if n_seen and np.min(np.max(np.abs(seen[:n_seen] - xT), axis=1)) <= same_atol:
                 break  # on a path already followed
             seen[n_seen] = xT
             n_seen += 1
-            prev = xT
-            c = gr[0]
+            if anderson <= 0 or z is None:
+                z = xT
+            elif not improved:  # the extrapolation overshot: plain step from the best point
+                hist_z, hist_g = [], []
+                z = best[3]
+            else:
+                hist_z.append(z)
+                hist_g.append(xT)
+                del hist_z[:-(anderson + 1)], hist_g[:-(anderson + 1)]
+                z = xT
+                if len(hist_z) >= 2:
+                    G = np.array(hist_g)
+                    F = G - np.array(hist_z)
+                    gamma = np.linalg.lstsq(np.diff(F, axis=0).T, F[-1], rcond=None)[0]
+                    z = xT - np.diff(G, axis=0).T @ gamma
+            c = gr[0] if z is xT else _objective(game, z[None, :], Y, w)[1][0]
         if best is not None:
             out.append(best)
     return out

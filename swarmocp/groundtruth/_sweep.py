@@ -26,51 +26,80 @@ __all__ = ["clear_memo", "extremal_control", "final_state"]
 
 _ROOT_ORDER = 12
 
-_PATTERNS: dict[SwarmGame, dict[tuple, tuple[np.ndarray, ...]]] = {}
-_PATTERNS_MAX = 4096
-_ORDERS = np.arange(12 + 1)
+#: Step flows tabulated per pattern, ``Q^1 .. Q^BLOCK``; longer arcs are scanned a block at a
+#: time from the arc's start (so a result never depends on what the cache holds). A new
+#: pattern costs ``BLOCK`` products instead of one per step of the whole horizon: most
+#: patterns of a large graph are met once, on an arc of a few steps.
+BLOCK = 16
+
+#: Memory cap of the pattern tables (bytes, all games together; the tables are emptied
+#: when it is reached: a recomputed entry is identical).
+PATTERN_BYTES = 256 * 2 ** 20
+
+_PATTERN_USED = [0]
+_ORDERS = np.arange(_ROOT_ORDER + 1)
 
 
-def _pattern_table(game: SwarmGame) -> dict[tuple, tuple[np.ndarray, ...]]:
+class _Pattern:
+    """One bang-bang pattern's cached data (see :func:`_pattern_data`)."""
+
+    __slots__ = ("AT", "P", "PD")
+
+    def __init__(self, AT: np.ndarray, delta: float, src: np.ndarray, dst: np.ndarray):
+        self.AT = AT
+        Q = expm_batch(AT * delta)
+        P = np.empty((BLOCK, *AT.shape))
+        P[0] = Q
+        for j in range(1, BLOCK):
+            P[j] = P[j - 1] @ Q
+        self.P = P
+        self.PD = (P[:, dst, :] - P[:, src, :]).reshape(-1, AT.shape[0])
+        _PATTERN_USED[0] += AT.nbytes + P.nbytes + self.PD.nbytes
+
+
+_PATTERNS: dict[SwarmGame, dict[tuple, _Pattern]] = {}
+
+
+def _pattern_table(game: SwarmGame) -> dict[tuple, _Pattern]:
     """The per-game cache of :func:`_pattern_data` (look it up once per sweep)."""
     per_game = _PATTERNS.get(game)
     if per_game is None:
         if len(_PATTERNS) >= 64:
             _PATTERNS.clear()
+            _PATTERN_USED[0] = 0
         per_game = _PATTERNS[game] = {}
     return per_game
 
 
-def _pattern_data(game: SwarmGame, pat: np.ndarray, delta: float, n: int,
-                  per_game: dict[tuple, tuple[np.ndarray, ...]] | None = None
-                  ) -> tuple[np.ndarray, ...]:
-    """For one bang-bang pattern (cached per game): ``A(u)^T``, the step flows
-    ``P_j = expm((j+1) delta A^T)`` for ``j = 0..n-1``, the Taylor terms ``(A^T)^k / k!``,
-    and the stacked products ``D^T P_j`` (shape ``(n E, M)``, the switching-function
-    differences ``lam_t - lam_s`` after ``j+1`` steps in one matrix-vector product)."""
+def _pattern_data(game: SwarmGame, pat: np.ndarray, delta: float,
+                  per_game: dict[tuple, _Pattern] | None = None) -> _Pattern:
+    """For one bang-bang pattern (cached per game): ``AT = A(u)^T``, the step flows
+    ``P[j] = expm((j+1) delta A^T)`` for ``j < BLOCK``, and the stacked rows
+    ``PD = D^T P[j]`` (shape ``(BLOCK E, M)``: the switching-function
+    differences ``lam_t - lam_s`` after ``j+1`` steps in one matrix-vector product,
+    gathered as rows ``P[j][t] - P[j][s]``)."""
     if per_game is None:
         per_game = _pattern_table(game)
-    key = (pat.tobytes(), delta, n)
+    key = (pat.tobytes(), delta)
     out = per_game.get(key)
     if out is None:
+        if _PATTERN_USED[0] > PATTERN_BYTES:
+            for table in _PATTERNS.values():
+                table.clear()
+            _PATTERN_USED[0] = 0
         g = game.graph
         AT = g.generator(np.where(pat, g.u_max_array, g.u_min_array)).T
-        Q = expm_batch(AT * delta)
-        P = np.empty((n, *Q.shape))
-        P[0] = Q
-        for j in range(1, n):
-            P[j] = P[j - 1] @ Q
-        terms = np.empty((_ROOT_ORDER + 1, *AT.shape))
-        terms[0] = np.eye(AT.shape[0])
-        for k in range(1, _ROOT_ORDER + 1):
-            terms[k] = terms[k - 1] @ AT / k
-        PD = np.ascontiguousarray(np.einsum("me,jmn->jen", g.incidence, P)
-                                  ).reshape(n * g.n_edges, -1)
-        if len(per_game) >= _PATTERNS_MAX:
-            per_game.clear()
-        out = (AT, P, terms, PD)
-        per_game[key] = out
+        out = per_game[key] = _Pattern(AT, delta, g.sources, g.targets)
     return out
+
+
+def _power_apply(entry: _Pattern, j: int, v: np.ndarray) -> np.ndarray:
+    """``v Q^j`` (i.e. ``expm(j delta A) v`` for a state row ``v``), a block at a time."""
+    while j > 0:
+        b = min(j, BLOCK)
+        v = v @ entry.P[b - 1]
+        j -= b
+    return v
 
 
 _STEPS: dict[tuple, int] = {}
@@ -88,15 +117,17 @@ def _n_steps(game: SwarmGame, n_steps: int) -> int:
     return out
 
 
-class _series:
-    """``s -> expm(s A) v`` by its Taylor series (exact to rounding for ``s |A| <= 1/4``)."""
-
-    def __init__(self, terms: np.ndarray, v: np.ndarray):
-        # one 2-D matrix-vector product (faster than numpy's stacked matmul)
-        self.V = (terms.reshape(-1, terms.shape[-1]) @ v).reshape(terms.shape[:2])
-
-    def __call__(self, s: float) -> np.ndarray:
-        return (s ** _ORDERS) @ self.V
+def _taylor(entry: _Pattern, v: np.ndarray, left: bool = False) -> np.ndarray:
+    """Rows ``V_k = (A^T)^k v / k!`` (``left``: ``v (A^T)^k / k!``), ``k = 0..12``, shape
+    (13, M), for the pattern ``entry`` of :func:`_pattern_data`: ``expm(s A^T) v =
+    sum_k s^k V_k`` (exact to rounding for ``s |A| <= 1/4``). Twelve matrix-vector
+    products: cheaper than tabulating ``(A^T)^k / k!`` for a pattern used a few times."""
+    AT = entry.AT
+    V = np.empty((_ROOT_ORDER + 1, v.shape[0]))
+    V[0] = v
+    for k in range(1, _ROOT_ORDER + 1):
+        V[k] = (V[k - 1] @ AT if left else AT @ V[k - 1]) / k
+    return V
 
 
 #: Memo of exact results (:func:`final_state`, :func:`extremal_control`) keyed by the
@@ -154,13 +185,12 @@ def _final_state(game: SwarmGame, times: np.ndarray, u: np.ndarray, x0: np.ndarr
     active = hi > lo
     table = _pattern_table(game)
     for k, h in enumerate(np.diff(np.asarray(times, dtype=float))):
-        _, P, terms, _ = _pattern_data(game, at_hi[k] & active, delta, n_steps, table)
+        entry = _pattern_data(game, at_hi[k] & active, delta, table)
         j = min(int(h / delta), n_steps)
-        if j > 0:
-            x = x @ P[j - 1]  # expm(j delta A) x = (expm(j delta A^T))^T x
+        x = _power_apply(entry, j, x)  # expm(j delta A) x = x expm(j delta A^T)
         r = h - j * delta
         if r > 0:
-            x = (r ** _ORDERS) @ (x @ terms)
+            x = (r ** _ORDERS) @ _taylor(entry, x, left=True)
     return x
 
 
@@ -266,22 +296,31 @@ def _extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
     n_sw = 0
     while t > 1e-15 * T:
         n_rem = math.ceil(t / delta - 1e-9)
-        _, P, terms, PD = _pattern_data(game, pat, delta, n_steps, table)
+        entry = _pattern_data(game, pat, delta, table)
         m = n_rem - 1
         j = -1
-        # full steps first (cached flows); the last, partial step only if nothing switched
-        if m > 0 and n_sw < max_switches:
-            dl = (PD[:m * E] @ lam).reshape(m, E)
-            newpat = np.where(np.abs(dl) <= tie, pat, dl > tie) & active
-            changed = np.flatnonzero((newpat != pat).any(axis=1))
-            if changed.size:
-                j = int(changed[0])
-                newpat_j = newpat[j]
-                lam_a = lam if j == 0 else P[j - 1] @ lam
-                lam_b = P[j] @ lam
+        # full steps first, a block of tabulated flows at a time; the last, partial step
+        # only if nothing switched
+        done, lam_c = 0, lam
+        P = entry.P
+        while done < m:
+            nb = min(BLOCK, m - done)
+            if n_sw < max_switches:
+                dl = (entry.PD[:nb * E] @ lam_c).reshape(nb, E)
+                newpat = np.where(np.abs(dl) <= tie, pat, dl > tie) & active
+                changed = np.flatnonzero((newpat != pat).any(axis=1))
+                if changed.size:
+                    i = int(changed[0])
+                    j = done + i
+                    newpat_j = newpat[i]
+                    lam_a = lam_c if i == 0 else P[i - 1] @ lam_c
+                    lam_b = P[i] @ lam_c
+                    break
+            lam_c = P[nb - 1] @ lam_c
+            done += nb
         if j < 0:
-            base = P[m - 1] @ lam if m > 0 else lam
-            lam_end = _series(terms, base)(t - m * delta)
+            base = lam_c
+            lam_end = (t - m * delta) ** _ORDERS @ _taylor(entry, base)
             if n_sw >= max_switches:
                 lam, t = lam_end, 0.0
                 break
@@ -298,8 +337,8 @@ def _extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
         dl_a = lam_a @ D
         # Within one step lam(s) = sum_k s^k AT^k lam_a / k! (s |AT| <= 1/4: the series to
         # order 12 is exact to rounding), so the differences are polynomials in s.
-        ser = _series(terms, lam_a)
-        Pd = ser.V @ D  # (order+1, E)
+        V = _taylor(entry, lam_a)
+        Pd = V @ D  # (order+1, E)
         best = step
         for e in flipped:
             coef = [float(v) for v in Pd[::-1, e]]
@@ -311,7 +350,7 @@ def _extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
             else:
                 root = _bracketed_root(coef, 0.0, step, fa, fb, 1e-15 * T)
             best = min(best, root)
-        lam = ser(best) if best < step else lam_b
+        lam = best ** _ORDERS @ V if best < step else lam_b
         t = t_a - best
         arcs_u.append(np.where(pat, hi, lo))
         arcs_t.append(t)
