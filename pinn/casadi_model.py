@@ -43,10 +43,11 @@ Why MX. The law contains the network's gradient, and an NLP solver
 differentiates the law once more. With SX every scalar product of the dense
 ``128 x 128`` layers is a graph node (tens of thousands per evaluation, and a
 Jacobian that copies the graph per seed direction); MX keeps a layer as one
-dense matrix-vector product whose derivative is again one. Measured on the
-ten-region network (128 x 4, docs/pinn.md), MX evaluates the law and, above
-all, its Jacobian faster and builds in a fraction of the time; ``kind="SX"``
-is kept for comparison.
+dense matrix-vector product whose derivative is again one. On the ten-region
+network (128 x 4; ``benchmarks/bench_pinn_casadi.py``, benchmarks/RESULTS.md)
+MX evaluates the law about as fast as SX, its Jacobian 2.5-4x faster, and
+builds that Jacobian in a fraction of a second where SX takes tens of seconds;
+``kind="SX"`` is kept for comparison.
 """
 
 from __future__ import annotations
