@@ -176,7 +176,7 @@ def test_metrics_and_per_state_have_the_documented_keys(incomplete_report):
     header = rows[0]
     expected = []
     for col in documented("per_state", "columns"):
-        if col.endswith("_1"):  # x1_1 ... x1_M
+        if col in ("x1_1", "x2_1"):  # x1_1 ... x1_M (not exploitability_1: one per player)
             stem = col[:-2]
             expected += [f"{stem}_{v}" for v in range(1, m["game"]["n_vertices"] + 1)]
         elif col.endswith("_M"):
