@@ -26,11 +26,14 @@ __all__ = ["clear_memo", "extremal_control", "final_state"]
 
 _ROOT_ORDER = 12
 
-#: Step flows tabulated per pattern, ``Q^1 .. Q^BLOCK``; longer arcs are scanned a block at a
-#: time from the arc's start (so a result never depends on what the cache holds). A new
-#: pattern costs ``BLOCK`` products instead of one per step of the whole horizon: most
-#: patterns of a large graph are met once, on an arc of a few steps.
+#: Step flows tabulated per pattern, ``Q^1 .. Q^L``; longer arcs are scanned ``L`` steps at
+#: a time from the arc's start (so a result never depends on what the cache holds). ``L``
+#: is fixed per game and step: the whole horizon where its table takes at most
+#: ``BLOCK_BYTES``, else at least ``BLOCK``. A new pattern of a large graph then costs
+#: ``BLOCK`` products instead of one per step of the horizon (most of its patterns are met
+#: once, on an arc of a few steps); a small graph scans a whole arc in one product.
 BLOCK = 16
+BLOCK_BYTES = 128 * 2 ** 10
 
 #: Memory cap of the pattern tables (bytes, all games together; the tables are emptied
 #: when it is reached: a recomputed entry is identical).
@@ -45,12 +48,13 @@ class _Pattern:
 
     __slots__ = ("AT", "P", "PD")
 
-    def __init__(self, AT: np.ndarray, delta: float, src: np.ndarray, dst: np.ndarray):
+    def __init__(self, AT: np.ndarray, delta: float, src: np.ndarray, dst: np.ndarray,
+                 block: int):
         self.AT = AT
         Q = expm_batch(AT * delta)
-        P = np.empty((BLOCK, *AT.shape))
+        P = np.empty((block, *AT.shape))
         P[0] = Q
-        for j in range(1, BLOCK):
+        for j in range(1, block):
             P[j] = P[j - 1] @ Q
         self.P = P
         self.PD = (P[:, dst, :] - P[:, src, :]).reshape(-1, AT.shape[0])
@@ -74,8 +78,8 @@ def _pattern_table(game: SwarmGame) -> dict[tuple, _Pattern]:
 def _pattern_data(game: SwarmGame, pat: np.ndarray, delta: float,
                   per_game: dict[tuple, _Pattern] | None = None) -> _Pattern:
     """For one bang-bang pattern (cached per game): ``AT = A(u)^T``, the step flows
-    ``P[j] = expm((j+1) delta A^T)`` for ``j < BLOCK``, and the stacked rows
-    ``PD = D^T P[j]`` (shape ``(BLOCK E, M)``: the switching-function
+    ``P[j] = expm((j+1) delta A^T)`` for ``j < L`` (see :data:`BLOCK`), and the stacked
+    rows ``PD = D^T P[j]`` (shape ``(L E, M)``: the switching-function
     differences ``lam_t - lam_s`` after ``j+1`` steps in one matrix-vector product,
     gathered as rows ``P[j][t] - P[j][s]``)."""
     if per_game is None:
@@ -89,14 +93,17 @@ def _pattern_data(game: SwarmGame, pat: np.ndarray, delta: float,
             _PATTERN_USED[0] = 0
         g = game.graph
         AT = g.generator(np.where(pat, g.u_max_array, g.u_min_array)).T
-        out = per_game[key] = _Pattern(AT, delta, g.sources, g.targets)
+        M, E = g.n_vertices, g.n_edges
+        n = max(1, math.ceil(game.horizon / delta - 1e-9))
+        block = min(n, max(BLOCK, BLOCK_BYTES // (8 * M * (M + E))))
+        out = per_game[key] = _Pattern(AT, delta, g.sources, g.targets, block)
     return out
 
 
 def _power_apply(entry: _Pattern, j: int, v: np.ndarray) -> np.ndarray:
     """``v Q^j`` (i.e. ``expm(j delta A) v`` for a state row ``v``), a block at a time."""
     while j > 0:
-        b = min(j, BLOCK)
+        b = min(j, entry.P.shape[0])
         v = v @ entry.P[b - 1]
         j -= b
     return v
@@ -304,7 +311,7 @@ def _extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
         done, lam_c = 0, lam
         P = entry.P
         while done < m:
-            nb = min(BLOCK, m - done)
+            nb = min(P.shape[0], m - done)
             if n_sw < max_switches:
                 dl = (entry.PD[:nb * E] @ lam_c).reshape(nb, E)
                 newpat = np.where(np.abs(dl) <= tie, pat, dl > tie) & active
