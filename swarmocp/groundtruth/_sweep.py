@@ -35,6 +35,10 @@ _ROOT_ORDER = 12
 BLOCK = 16
 BLOCK_BYTES = 128 * 2 ** 10
 
+#: Up to this many vertices a pattern also tabulates ``(A^T)^k / k!`` (one product per
+#: series); above, a series takes 12 matrix-vector products (patterns are met a few times).
+TERMS_MAX_M = 12
+
 #: Memory cap of the pattern tables (bytes, all games together; the tables are emptied
 #: when it is reached: a recomputed entry is identical).
 PATTERN_BYTES = 256 * 2 ** 20
@@ -46,7 +50,7 @@ _ORDERS = np.arange(_ROOT_ORDER + 1)
 class _Pattern:
     """One bang-bang pattern's cached data (see :func:`_pattern_data`)."""
 
-    __slots__ = ("AT", "P", "PD")
+    __slots__ = ("AT", "P", "PD", "terms")
 
     def __init__(self, AT: np.ndarray, delta: float, src: np.ndarray, dst: np.ndarray,
                  block: int):
@@ -58,7 +62,15 @@ class _Pattern:
             P[j] = P[j - 1] @ Q
         self.P = P
         self.PD = (P[:, dst, :] - P[:, src, :]).reshape(-1, AT.shape[0])
-        _PATTERN_USED[0] += AT.nbytes + P.nbytes + self.PD.nbytes
+        self.terms: np.ndarray | None = None
+        if AT.shape[0] <= TERMS_MAX_M:  # small graphs reuse patterns: tabulate the series
+            terms = np.empty((_ROOT_ORDER + 1, *AT.shape))
+            terms[0] = np.eye(AT.shape[0])
+            for k in range(1, _ROOT_ORDER + 1):
+                terms[k] = terms[k - 1] @ AT / k
+            self.terms = terms
+        _PATTERN_USED[0] += AT.nbytes + P.nbytes + self.PD.nbytes + (
+            0 if self.terms is None else self.terms.nbytes)
 
 
 _PATTERNS: dict[SwarmGame, dict[tuple, _Pattern]] = {}
@@ -127,8 +139,11 @@ def _n_steps(game: SwarmGame, n_steps: int) -> int:
 def _taylor(entry: _Pattern, v: np.ndarray, left: bool = False) -> np.ndarray:
     """Rows ``V_k = (A^T)^k v / k!`` (``left``: ``v (A^T)^k / k!``), ``k = 0..12``, shape
     (13, M), for the pattern ``entry`` of :func:`_pattern_data`: ``expm(s A^T) v =
-    sum_k s^k V_k`` (exact to rounding for ``s |A| <= 1/4``). Twelve matrix-vector
-    products: cheaper than tabulating ``(A^T)^k / k!`` for a pattern used a few times."""
+    sum_k s^k V_k`` (exact to rounding for ``s |A| <= 1/4``): one product with the
+    tabulated terms (small graphs), else twelve matrix-vector products."""
+    T = entry.terms
+    if T is not None:
+        return v @ T if left else (T.reshape(-1, T.shape[-1]) @ v).reshape(T.shape[:2])
     AT = entry.AT
     V = np.empty((_ROOT_ORDER + 1, v.shape[0]))
     V[0] = v
