@@ -250,7 +250,8 @@ class _Stage:
 def train_recipe(game: Any, recipe: Recipe | None = None, *,
                  cache_dir: str | Path | None = None, workers: int | None = None,
                  checkpoint: str | Path | None = None, resume: bool = False,
-                 progress: bool | None = None, log: Any = None) -> RecipeResult:
+                 progress: bool | None = None, log: Any = None,
+                 pool: str | Path | None = None) -> RecipeResult:
     """Run ``recipe`` (default: :func:`default_recipe`) on ``game``.
 
     Parameters
@@ -264,6 +265,11 @@ def train_recipe(game: Any, recipe: Recipe | None = None, *,
         ``BASE.seedS.pt``); with ``resume`` finished seeds are reused.
     log : callable, optional
         Receives one-line progress messages (default: stderr).
+    pool : path, optional
+        Use this dataset of ``game`` as the pool instead of the cache (it may
+        be unfinished: only its finished certified samples of each block count;
+        it must hold the recipe's ``pool_seed`` states, i.e. be made with
+        ``swarmocp dataset --seed POOL_SEED``).
     """
     from swarmocp._torch import available_cores
 
@@ -274,15 +280,27 @@ def train_recipe(game: Any, recipe: Recipe | None = None, *,
         raise ValueError(f"`workers` must be a positive integer; got {workers!r}")
     cores = workers or available_cores()
     stages: dict[str, dict[str, float]] = {}
-    with _Stage(stages, "ground truth"):
-        pool = ground_truth_pool(game, recipe.n_pool, seed=recipe.pool_seed,
-                                 grid_intervals=recipe.grid_intervals,
-                                 options=recipe.solver_options, cache_dir=cache_dir,
-                                 workers=cores, progress=progress, log=log)
-    with _Stage(stages, "load"):
-        from swarmocp.dataset import load_dataset
+    from swarmocp.dataset import load_dataset
 
-        ds = load_dataset(pool["path"])
+    with _Stage(stages, "ground truth"):
+        if pool is None:
+            info = ground_truth_pool(game, recipe.n_pool, seed=recipe.pool_seed,
+                                     grid_intervals=recipe.grid_intervals,
+                                     options=recipe.solver_options, cache_dir=cache_dir,
+                                     workers=cores, progress=progress, log=log)
+        else:
+            from swarmocp.dataset.format import read_meta
+
+            meta = read_meta(pool)
+            if meta.get("game_toml") != game.to_toml() or int(meta.get("seed", -1)) != (
+                    recipe.pool_seed) or meta.get("sampler") != "dirichlet":
+                raise ValueError(f"pool {str(pool)!r} is not a dirichlet dataset of game "
+                                 f"{game.name!r} with seed {recipe.pool_seed}")
+            info = {"path": Path(pool), "reused": True, "external": True,
+                    "n": int(meta.get("n", 0))}
+            log(f"ground truth: using the given pool {pool}")
+    with _Stage(stages, "load"):
+        ds = load_dataset(info["path"])
         data = (supervision_from_dataset(ds, game, samples=recipe.train_samples)
                 if recipe.n_train else None)
         xt, yt, vt = validation_states(ds, game, samples=recipe.test_samples)
@@ -313,4 +331,4 @@ def train_recipe(game: Any, recipe: Recipe | None = None, *,
     se = np.where(np.isfinite(se), se, math.nan)
     return RecipeResult(model=model, recipe=recipe, seed=int(seed), heldout_gap=np.asarray(gap),
                         heldout_stderr=np.asarray(se), n_heldout=int(xt.shape[0]),
-                        scores=scores, pool=dict(pool), stages=stages)
+                        scores=scores, pool=dict(info), stages=stages)
