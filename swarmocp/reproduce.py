@@ -63,18 +63,18 @@ def _quick() -> list[CaseBudget]:
     return [
         CaseBudget(key="two-region", case="two-region", n_states=1000,
                    pinn_overrides={"steps": 30_000}, nashq=True, n_gap=100, n_guided=20,
-                   n_exploitability=50),
+                   n_exploitability=10),
         CaseBudget(key="four-region-alpha20", case="four-region", alpha=20.0, n_states=20,
                    pinn_overrides={"steps": 6000}, report=False),
         CaseBudget(key="four-region", case="four-region", n_states=150,
                    pinn_overrides={"steps": 20_000}, nashq=True,
                    nashq_overrides={"episodes": 200}, n_gap=50, n_guided=20,
-                   n_exploitability=20, temperature_from="four-region-alpha20"),
+                   n_exploitability=5, temperature_from="four-region-alpha20"),
         CaseBudget(key="four-region-alpha0.5", case="four-region", alpha=0.5, n_states=150,
                    pinn_overrides={"steps": 10_000}, n_gap=20, n_guided=0),
         CaseBudget(key="ten-region", case="ten-region", n_states=150, temperature_alpha=None,
                    pinn_overrides={"steps": 3000}, n_gap=20, n_guided=10,
-                   n_exploitability=10),
+                   n_exploitability=3),
     ]
 
 
