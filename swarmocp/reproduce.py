@@ -8,9 +8,12 @@ beside the paper's. Every artifact is reused by a rerun when its inputs are
 unchanged (datasets resume; models and reports are skipped when their
 ``*.inputs.json`` matches).
 
-Two budgets: ``quick`` (the default; reduced sizes so the whole run fits in
-about 8 minutes on a quiet 2-core CPU, each report states them) and ``paper`` (the
-paper's sizes: 1000 / 150 / 150 states, the paper's training schedules).
+Two budgets: ``quick`` (the default: every reported PINN trained by the
+default recipe, :func:`pinn.train_recipe`, whose cached certified pool per
+game holds its training, validation and held-out states, the report reading
+the first states of the held-out block; the index shows the held-out accuracy
+and a per-stage time table) and ``paper`` (the paper's sizes: 1000 / 150 / 150
+states, the paper's training schedules, labelled as such).
 """
 
 from __future__ import annotations
@@ -43,6 +46,10 @@ class CaseBudget:
     pinn_preset: str = "quick"
     pinn_overrides: dict[str, Any] = field(default_factory=dict)
     pinn_supervised: bool = False
+    # "default": the PINN recipe (pinn.default_recipe: its own cached certified pool, whose
+    # held-out block also serves the report; hybrid loss; best of two seeds); None: the preset
+    pinn_recipe: str | None = None
+    recipe_overrides: dict[str, Any] = field(default_factory=dict)
     nashq: bool = False
     nashq_preset: str = "quick"
     nashq_overrides: dict[str, Any] = field(default_factory=dict)
@@ -58,22 +65,23 @@ class CaseBudget:
 
 
 def _quick() -> list[CaseBudget]:
-    # Reduced budgets (the presets' full runs are in docs/pinn.md and docs/nashq.md):
-    # measured at about 8 minutes on a quiet 2-core CPU.
+    # Reduced budgets; the reported PINNs by the default recipe (docs/pinn.md, "The default
+    # recipe"). The preset-based run measured about 8 minutes on a quiet 2-core CPU; the
+    # recipe's full run has not been timed on a quiet host yet (its ground-truth pools and
+    # two-seed trainings make it much longer: docs/pinn.md).
     return [
-        CaseBudget(key="two-region", case="two-region", n_states=1000,
-                   pinn_overrides={"steps": 30_000}, nashq=True, n_gap=100, n_guided=20,
-                   n_exploitability=10),
+        CaseBudget(key="two-region", case="two-region", n_states=1000, pinn_recipe="default",
+                   nashq=True, n_gap=100, n_guided=20, n_exploitability=10),
         CaseBudget(key="four-region-alpha20", case="four-region", alpha=20.0, n_states=20,
                    pinn_overrides={"steps": 6000}, report=False),
-        CaseBudget(key="four-region", case="four-region", n_states=150,
-                   pinn_overrides={"steps": 20_000}, nashq=True,
+        CaseBudget(key="four-region", case="four-region", n_states=150, pinn_recipe="default",
+                   nashq=True,
                    nashq_overrides={"episodes": 200}, n_gap=50, n_guided=20,
                    n_exploitability=5, temperature_from="four-region-alpha20"),
         CaseBudget(key="four-region-alpha0.5", case="four-region", alpha=0.5, n_states=150,
-                   pinn_overrides={"steps": 10_000}, n_gap=20, n_guided=0),
+                   pinn_recipe="default", n_gap=20, n_guided=0),
         CaseBudget(key="ten-region", case="ten-region", n_states=150, temperature_alpha=None,
-                   pinn_overrides={"steps": 3000}, n_gap=20, n_guided=10,
+                   pinn_recipe="default", n_gap=20, n_guided=10,
                    n_exploitability=3),
     ]
 
@@ -99,18 +107,26 @@ def _smoke() -> list[CaseBudget]:
     """Tiny budgets for the test suite: exercises every step; the numbers mean nothing."""
     tiny = {"steps": 30, "lbfgs_steps": 0}
     q = {"episodes": 2}
+
+    def rec(n: int, steps: int = 30) -> dict[str, Any]:  # the recipe on an (n + 2)-state pool
+        # one seed: no choice, no worker processes (tests/test_recipe.py runs the choice)
+        return {"recipe_overrides": {"n_train": 2, "n_validation": 0, "n_test": n,
+                                     "seeds": (0,),
+                                     "config": {"steps": steps, "lbfgs_steps": 0}},
+                "pinn_recipe": "default", "n_states": n}
+
     return [
-        CaseBudget(key="two-region", case="two-region", n_states=4, pinn_overrides=tiny,
+        CaseBudget(key="two-region", case="two-region", **rec(4),
                    nashq=True, nashq_overrides=q, n_gap=2, n_guided=1, n_exploitability=1),
         CaseBudget(key="four-region-alpha20", case="four-region", alpha=20.0, n_states=2,
                    pinn_overrides=tiny, report=False),
-        CaseBudget(key="four-region", case="four-region", n_states=3, pinn_overrides=tiny,
+        CaseBudget(key="four-region", case="four-region", **rec(3),
                    nashq=True, nashq_overrides=q, n_gap=1, n_guided=1,
                    temperature_from="four-region-alpha20"),
-        CaseBudget(key="four-region-alpha0.5", case="four-region", alpha=0.5, n_states=2,
-                   pinn_overrides=tiny, n_gap=1, n_guided=0),
-        CaseBudget(key="ten-region", case="ten-region", n_states=2, temperature_alpha=None,
-                   pinn_overrides={"steps": 10, "lbfgs_steps": 0}, n_gap=1, n_guided=0),
+        CaseBudget(key="four-region-alpha0.5", case="four-region", alpha=0.5, **rec(2),
+                   n_gap=1, n_guided=0),
+        CaseBudget(key="ten-region", case="ten-region", temperature_alpha=None,
+                   **rec(2, steps=10), n_gap=1, n_guided=0),
     ]
 
 
@@ -171,6 +187,33 @@ def _pinn(game: SwarmGame, b: CaseBudget, d: Path, data: Path | None, progress: 
     return model, {"reused": False, "steps": res.steps, "wall_s": res.wall_time_s}
 
 
+def _pinn_recipe(game: SwarmGame, b: CaseBudget, d: Path, cache: Path, workers: int | None,
+                 progress: bool) -> Any:
+    """The PINN by the default recipe; returns (model, info, pool path, held-out states)."""
+    from pinn import default_recipe, load_model, train_recipe
+
+    recipe = default_recipe(game)
+    if b.recipe_overrides:
+        recipe = recipe.replace(**b.recipe_overrides)
+    path, side = d / "pinn.pt", d / "pinn_recipe.json"
+    inputs = {"game": game.to_toml(), "recipe": recipe.to_dict()}
+    if _inputs_match(path, inputs) and side.exists():
+        _log(f"{b.key}: reusing {path}")
+        info = {**json.loads(side.read_text()), "reused": True}
+        return load_model(path), info, Path(info["pool"]["path"])
+    _log(f"{b.key}: training the PINN ({recipe.describe()})")
+    res = train_recipe(game, recipe, cache_dir=cache, workers=workers,
+                       checkpoint=d / "pinn.ckpt", resume=_fresh_checkpoint(d / "pinn.ckpt",
+                                                                            inputs),
+                       progress=progress, log=lambda m: _log(f"{b.key}: {m}"))
+    _log(f"{b.key}: PINN {res.accuracy_line()}")
+    res.model.save(path)
+    info = {"reused": False, **res.to_dict(), "recipe_name": recipe.name}
+    atomic_write_text(side, json.dumps(info, indent=2, default=str) + "\n")
+    _write_inputs(path, inputs)
+    return res.model, info, Path(res.pool["path"])
+
+
 def _nashq(game: SwarmGame, b: CaseBudget, d: Path, progress: bool) -> Any:
     import nashq
 
@@ -189,7 +232,8 @@ def _nashq(game: SwarmGame, b: CaseBudget, d: Path, progress: bool) -> Any:
 
 
 def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None = None,
-              progress: bool | None = None, only: list[str] | None = None) -> dict[str, Any]:
+              progress: bool | None = None, only: list[str] | None = None,
+              cache_dir: str | Path | None = None) -> dict[str, Any]:
     """Run the whole study into ``out_dir``; write ``index.html``, ``index.md``, ``index.json``.
 
     Parameters
@@ -200,6 +244,10 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
         Dataset worker processes (default: all cores).
     only : list of str, optional
         Run only these case keys (and the variants they need).
+    cache_dir : path, optional
+        Ground-truth cache of the PINN recipe (default ``out_dir/cache``): one
+        pool per game for the PINN's training, validation and held-out states
+        and for the report (its first states are the held-out block).
     """
     if mode not in BUDGETS:
         raise ValueError(f"`mode` must be one of {sorted(BUDGETS)}; got {mode!r}")
@@ -219,21 +267,40 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
         d = out / b.key
         d.mkdir(exist_ok=True)
         game = get_case(b.case, alpha=b.alpha)
-        data = d / "ground_truth.h5"
-        _log(f"{b.key}: ground truth, {b.n_states} states")
-        gt = generate_dataset(game, data, n=b.n_states, seed=0, workers=workers,
-                              progress=prog)
-        pinn_model, pinn_info = _pinn(game, b, d, data, prog)
+        stages: dict[str, float] = {}
+        n_report = b.n_states
+        if b.pinn_recipe is not None:
+            ts = time.perf_counter()
+            pinn_model, pinn_info, data = _pinn_recipe(
+                game, b, d, Path(cache_dir) if cache_dir is not None else out / "cache",
+                workers, prog)
+            for k, v in pinn_info.get("stages", {}).items():
+                stages[f"PINN recipe: {k}"] = v["wall_s"]
+            stages["PINN recipe (total)"] = time.perf_counter() - ts
+            n_report = min(b.n_states, int(pinn_info["n_heldout"]))  # held-out block only
+            gt = {"wall_s": pinn_info.get("stages", {}).get("ground truth", {}).get("wall_s")}
+        else:
+            data = d / "ground_truth.h5"
+            _log(f"{b.key}: ground truth, {b.n_states} states")
+            ts = time.perf_counter()
+            gt = generate_dataset(game, data, n=b.n_states, seed=0, workers=workers,
+                                  progress=prog)
+            stages["ground truth"] = time.perf_counter() - ts
+            ts = time.perf_counter()
+            pinn_model, pinn_info = _pinn(game, b, d, data, prog)
+            stages["PINN (preset)"] = time.perf_counter() - ts
         methods = {"PINN": pinn_model}
         info: dict[str, Any] = {"budget": b.describe(), "pinn": pinn_info,
-                                "ground_truth_wall_s": gt["wall_s"]}
+                                "ground_truth_wall_s": gt["wall_s"], "stages": stages}
         if b.nashq:
+            ts = time.perf_counter()
             try:
                 q_model, q_info = _nashq(game, b, d, prog)
                 methods["Nash-DQN"] = q_model
                 info["nashq"] = q_info
             except ImportError as exc:  # the baseline is optional
                 info["nashq"] = {"skipped": f"nashq unavailable: {exc}"}
+            stages["Nash-DQN"] = time.perf_counter() - ts
         models[b.key] = (game, pinn_model)
         if b.report:
             temp = {}
@@ -242,7 +309,7 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
                 temp[f"PINN, alpha={g2.alpha:g}"] = (g2, m2)
             report_dir = d / "report"
             inputs = {"dataset": load_dataset(data).meta.get("game_toml"),
-                      "n": b.n_states, "budget": b.describe(),
+                      "n": n_report, "budget": b.describe(),
                       "models": {k: str((d / f).stat().st_mtime_ns) for k, f in
                                  (("PINN", "pinn.pt"), ("Nash-DQN", "nashq/weights.pt"))
                                  if (d / f).exists()}}
@@ -254,7 +321,8 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
                 from .report import validate
 
                 _log(f"{b.key}: validation report")
-                metrics = validate(data, methods, report_dir, n_gap=b.n_gap,
+                ts = time.perf_counter()
+                metrics = validate(data, methods, report_dir, n_states=n_report, n_gap=b.n_gap,
                                    n_guided=b.n_guided, n_exploitability=b.n_exploitability,
                                    temperature_methods=temp,
                                    temperature_alpha=b.temperature_alpha,
@@ -262,6 +330,7 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
                                                            .items() if k != "key"}},
                                    progress=prog)
                 _write_inputs(metrics_path, inputs)
+                stages["report"] = time.perf_counter() - ts
             info["metrics"] = {k: metrics[k] for k in ("case", "ground_truth", "methods",
                                                        "guided_bvp", "game")}
             info["report"] = f"{b.key}/report/report.html"
@@ -293,8 +362,17 @@ def _render_index(index: dict[str, Any], out: Path) -> None:
                      _fmt(gt["mean_payoffs"]), _fmt(ref.get("mean_payoffs"), 3)])
         rows.append([key, _fmt(alpha, 2), "certified / states (paper: BVP converged)",
                      f"{gt['certified']} / {gt['n']}", str(ref.get("bvp_converged", "n/a"))])
+        pi = info.get("pinn", {})
+        if "heldout_mean_gap" in pi:
+            rows.append([key, _fmt(alpha, 2),
+                         f"PINN (recipe {pi.get('recipe_name', 'default')}): held-out mean V̂ − V "
+                         f"(P1 / P2) on {pi['n_heldout']} certified states",
+                         _fmt(pi["heldout_mean_gap"]), _fmt(ref.get("PINN"), 4)])
+        label = {"PINN": ("PINN (recipe)" if "heldout_mean_gap" in pi else
+                          f"PINN ({info['budget']['pinn_preset']} schedule)")}
         for meth, r in m["methods"].items():
-            rows.append([key, _fmt(alpha, 2), f"{meth}: mean V̂ − V (P1 / P2)",
+            rows.append([key, _fmt(alpha, 2), f"{label.get(meth, meth)}: mean V̂ − V (P1 / P2)"
+                         f" on the report's {m['ground_truth'].get('certified', '')} states",
                          _fmt(r["payoff_gap"]), _fmt(ref.get(meth), 4)])
             if r.get("exploitability_n"):
                 rows.append([key, _fmt(alpha, 2),
@@ -314,6 +392,12 @@ def _render_index(index: dict[str, Any], out: Path) -> None:
           "alpha = 0.5, so four-region is shown at both temperatures.", "",
           "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     md += ["| " + " | ".join(r) + " |" for r in rows]
+    stage_rows = [(key, name, sec) for key, info in index["cases"].items()
+                  for name, sec in info.get("stages", {}).items() if sec is not None]
+    if stage_rows:
+        md += ["", "Where the time went (wall seconds per stage; a reused artifact costs ~0):",
+               "", "| case | stage | wall s |", "|---|---|---|"]
+        md += [f"| {k} | {n} | {sec:.1f} |" for k, n, sec in stage_rows]
     md += ["", "Reports:", ""]
     for key, info in index["cases"].items():
         if "report" in info:
@@ -332,5 +416,9 @@ def _render_index(index: dict[str, Any], out: Path) -> None:
             f"}}th{{background:#eee}}</style></head><body><h1>swarmocp reproduce "
             f"({e(index['mode'])} budgets)</h1><p>Total wall time {index['wall_s']:.0f} s. The "
             f"paper column holds the paper's published numbers; four-region is shown at alpha = "
-            f"1 and 0.5.</p>{table}<h2>Reports</h2><ul>{links}</ul></body></html>\n")
+            f"1 and 0.5.</p>{table}<h2>Where the time went</h2><table><thead><tr><th>case"
+            f"</th><th>stage</th><th>wall s</th></tr></thead><tbody>"
+            + "".join(f"<tr><td>{e(k)}</td><td>{e(n)}</td><td>{sec:.1f}</td></tr>"
+                      for k, n, sec in stage_rows)
+            + f"</tbody></table><h2>Reports</h2><ul>{links}</ul></body></html>\n")
     atomic_write_text(out / "index.html", page)

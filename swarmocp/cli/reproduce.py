@@ -17,13 +17,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "artifacts.")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--quick", dest="mode", action="store_const", const="quick",
-                   help="reduced budgets, about 8 min on a 2-core CPU (default)")
+                   help="reduced budgets; every PINN by the default recipe (its own cached "
+                   "certified pool, best of two seeds, held-out accuracy in the index) "
+                   "(default)")
     g.add_argument("--paper", dest="mode", action="store_const", const="paper",
-                   help="the paper's sizes (hours on a CPU)")
+                   help="the paper's sizes and the paper's PINN schedules, labelled as such (hours "
+                   "on a CPU)")
     p.set_defaults(mode="quick")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--workers", type=positive_int,
                    help="dataset worker processes (default: all cores)")
+    p.add_argument("--cache-dir", metavar="DIR",
+                   help="ground-truth cache of the PINN recipe (default: OUT/cache; give "
+                   "~/.cache/swarmocp to share pools with train-pinn)")
     p.add_argument("--only", nargs="+", metavar="KEY",
                    help="only these studies (two-region, four-region, four-region-alpha0.5, "
                    "ten-region)")
@@ -36,7 +42,8 @@ def run(args: argparse.Namespace) -> int:
 
     check_output_dir(args.out, "--out")
     try:
-        index = reproduce(args.out, mode=args.mode, workers=args.workers, only=args.only)
+        index = reproduce(args.out, mode=args.mode, workers=args.workers, only=args.only,
+                          cache_dir=args.cache_dir)
     except KeyboardInterrupt:
         print(f"swarmocp: interrupted; finished artifacts in {args.out} are reused by a rerun",
               file=sys.stderr)
