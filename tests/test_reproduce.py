@@ -27,6 +27,9 @@ def test_reproduce_smoke_then_rerun_reuses(tmp_path, capsys):
         assert m["budgets"]["mode"] == "smoke"
     assert "Nash-DQN" in index["cases"]["two-region"]["metrics"]["methods"]
     assert "paper" in (out / "index.md").read_text()
+    two = index["cases"]["two-region"]["metrics"]["methods"]  # smoke: exploitability of 1 state
+    assert two["PINN"]["exploitability_n"] == two["Nash-DQN"]["exploitability_n"] == 1
+    assert "PINN: exploitability mean P1 / P2 (n=1)" in (out / "index.md").read_text()
     capsys.readouterr()
     again = reproduce(out, mode="smoke", workers=1, progress=False)
     err = capsys.readouterr().err
