@@ -334,6 +334,7 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
             info["metrics"] = {k: metrics[k] for k in ("case", "ground_truth", "methods",
                                                        "guided_bvp", "game")}
             info["report"] = f"{b.key}/report/report.html"
+            info["n_report"] = n_report
         info["wall_s"] = time.perf_counter() - tc
         index["cases"][b.key] = info
         _log(f"{b.key}: done in {info['wall_s']:.0f} s")
@@ -372,7 +373,7 @@ def _render_index(index: dict[str, Any], out: Path) -> None:
                           f"PINN ({info['budget']['pinn_preset']} schedule)")}
         for meth, r in m["methods"].items():
             rows.append([key, _fmt(alpha, 2), f"{label.get(meth, meth)}: mean V̂ − V (P1 / P2)"
-                         f" on the report's {m['ground_truth'].get('certified', '')} states",
+                         f" on the report's {info.get('n_report', '')} states",
                          _fmt(r["payoff_gap"]), _fmt(ref.get(meth), 4)])
             if r.get("exploitability_n"):
                 rows.append([key, _fmt(alpha, 2),
