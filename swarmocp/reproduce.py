@@ -8,12 +8,15 @@ beside the paper's. Every artifact is reused by a rerun when its inputs are
 unchanged (datasets resume; models and reports are skipped when their
 ``*.inputs.json`` matches).
 
-Two budgets: ``quick`` (the default: every reported PINN trained by the
-default recipe, :func:`pinn.train_recipe`, whose cached certified pool per
-game holds its training, validation and held-out states, the report reading
-the first states of the held-out block; the index shows the held-out accuracy
-and a per-stage time table) and ``paper`` (the paper's sizes: 1000 / 150 / 150
-states, the paper's training schedules, labelled as such).
+Three budgets: ``quick`` (the default; reduced sizes and the quick PINN preset,
+about 8 minutes on a quiet 2-core CPU before the exploitability studies were
+added; each report states its sizes), ``recipe`` (every reported PINN trained by
+the default recipe, :func:`pinn.train_recipe`, whose cached certified pool per
+game holds its training, validation and held-out states, the report reading the
+first states of the held-out block; the index shows the held-out accuracy and a
+per-stage time table; hours on 2 cores, not timed end to end yet) and ``paper``
+(the paper's sizes: 1000 / 150 / 150 states, the paper's training schedules,
+labelled as such).
 """
 
 from __future__ import annotations
@@ -65,10 +68,31 @@ class CaseBudget:
 
 
 def _quick() -> list[CaseBudget]:
-    # Reduced budgets; the reported PINNs by the default recipe (docs/pinn.md, "The default
-    # recipe"). The preset-based run measured about 8 minutes on a quiet 2-core CPU; the
-    # recipe's full run has not been timed on a quiet host yet (its ground-truth pools and
-    # two-seed trainings make it much longer: docs/pinn.md).
+    # Reduced budgets with the quick preset (the presets' full runs are in docs/pinn.md and
+    # docs/nashq.md): measured at about 8 minutes on a quiet 2-core CPU before exploitability
+    # was added; the exploitability studies (a few states per case) add to that.
+    return [
+        CaseBudget(key="two-region", case="two-region", n_states=1000,
+                   pinn_overrides={"steps": 30_000}, nashq=True, n_gap=100, n_guided=20,
+                   n_exploitability=5),
+        CaseBudget(key="four-region-alpha20", case="four-region", alpha=20.0, n_states=20,
+                   pinn_overrides={"steps": 6000}, report=False),
+        CaseBudget(key="four-region", case="four-region", n_states=150,
+                   pinn_overrides={"steps": 20_000}, nashq=True,
+                   nashq_overrides={"episodes": 200}, n_gap=50, n_guided=20,
+                   n_exploitability=3, temperature_from="four-region-alpha20"),
+        CaseBudget(key="four-region-alpha0.5", case="four-region", alpha=0.5, n_states=150,
+                   pinn_overrides={"steps": 10_000}, n_gap=20, n_guided=0),
+        CaseBudget(key="ten-region", case="ten-region", n_states=150, temperature_alpha=None,
+                   pinn_overrides={"steps": 3000}, n_gap=20, n_guided=10,
+                   n_exploitability=2),
+    ]
+
+
+def _recipe() -> list[CaseBudget]:
+    # The reported PINNs by the default recipe (docs/pinn.md, "The default recipe"). Not
+    # timed end to end on a quiet host yet: its ground-truth pools (up to 9500 states per
+    # game) and two-seed trainings make it hours on 2 cores, so it is not the default.
     return [
         CaseBudget(key="two-region", case="two-region", n_states=1000, pinn_recipe="default",
                    nashq=True, n_gap=100, n_guided=20, n_exploitability=10),
@@ -130,7 +154,7 @@ def _smoke() -> list[CaseBudget]:
     ]
 
 
-BUDGETS = {"quick": _quick, "paper": _paper, "smoke": _smoke}
+BUDGETS = {"quick": _quick, "recipe": _recipe, "paper": _paper, "smoke": _smoke}
 
 
 def _log(msg: str) -> None:
@@ -238,7 +262,7 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
 
     Parameters
     ----------
-    mode : {"quick", "paper", "smoke"}
+    mode : {"quick", "recipe", "paper", "smoke"}
         ``smoke``: tiny budgets that exercise every step (for tests).
     workers : int, optional
         Dataset worker processes (default: all cores).

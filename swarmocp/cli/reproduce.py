@@ -17,9 +17,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "artifacts.")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--quick", dest="mode", action="store_const", const="quick",
-                   help="reduced budgets; every PINN by the default recipe (its own cached "
-                   "certified pool, best of two seeds, held-out accuracy in the index) "
-                   "(default)")
+                   help="reduced budgets and the quick PINN preset (default; about 8 minutes "
+                   "on a quiet 2-core CPU plus the exploitability studies)")
+    g.add_argument("--recipe", dest="mode", action="store_const", const="recipe",
+                   help="every reported PINN by the default recipe (its own cached certified "
+                   "pool, best of two seeds, held-out accuracy in the index); hours on 2 cores")
     g.add_argument("--paper", dest="mode", action="store_const", const="paper",
                    help="the paper's sizes and the paper's PINN schedules, labelled as such (hours "
                    "on a CPU)")
