@@ -237,3 +237,43 @@ def test_anderson_costate_search_values_are_exact():
     # alpha = 1: the payoff is convex, the plain map ascends; the accelerated one finds as much
     assert max(f[0] for f in fast) >= max(p[0] for p in plain) - 1e-9
 
+
+
+# ring20 state 1 (seed 11, second Dirichlet(1) pair): player 2's final density in the pair
+# the solver returned before the fix (an input here), and the final density of the
+# independent audit's best deviation for player 1 (audit_best_response, AuditOptions(starts=2)),
+# re-simulated exactly from its controls (docs/certificates.md §6).
+_RING20_Y = np.array([
+    2.3628707866428730e-02, 1.4635291362663225e-01, 1.9687031985762080e-03,
+    5.5358199392518360e-03, 6.1670719783057460e-03, 2.2331387873733285e-02,
+    3.7454029232340806e-02, 2.6981515312546939e-01, 3.2504673842644778e-02,
+    5.3921597622066052e-05, 4.4490333483835585e-04, 3.1615390561136039e-03,
+    7.2137437784076707e-03, 2.0776722098130564e-02, 3.2193681500555976e-01,
+    9.6049374976739550e-04, 3.7237813600312945e-03, 8.0749803915613524e-02,
+    2.9387227470870844e-03, 1.2281092673445860e-02])
+_RING20_AUDIT_X = np.array([
+    4.7552164170337387e-03, 5.6577680105247977e-03, 1.8285413279267651e-02,
+    3.4595130626835335e-02, 3.5826981440492361e-01, 4.0605378156948979e-02,
+    1.0152878099117845e-04, 1.9185246103818662e-03, 6.4085320739224860e-03,
+    1.1995550346757098e-02, 9.5353557073354876e-03, 1.0028191142729435e-02,
+    2.4600898982563174e-01, 9.6890285841419923e-03, 1.0439309012321155e-02,
+    1.0562542230806816e-01, 2.7147881677071920e-03, 1.9686836648269415e-03,
+    8.9257933416820243e-03, 1.1247158153796927e-01])
+
+
+@pytest.mark.slow
+def test_ring20_best_response_reaches_the_audit_deviation():
+    """The default search (basins growing with M) reaches the audit's deviation; 4 did not."""
+    from swarmocp.groundtruth._bestresponse import response_objective
+
+    game = so.SwarmGame(graph=so.Graph.ring(20), horizon=2.5, alpha=1.0, name="ring20")
+    rng = np.random.default_rng(11)
+    for _ in range(2):
+        x1, _x2 = rng.dirichlet(np.ones(20), size=2)
+    audit_value = response_objective(game, _RING20_AUDIT_X, _RING20_Y[None, :], np.ones(1))[0]
+    assert abs(_RING20_AUDIT_X.sum() - 1.0) < 1e-12
+    assert abs(audit_value - 0.020302653517063854) < 1e-12  # the audit's reported payoff
+    br = best_response(game, 1, x1, _RING20_Y)
+    assert br.payoff >= audit_value - 1e-9
+    old = best_response(game, 1, x1, _RING20_Y, n_basins=4)
+    assert old.payoff < audit_value - 1e-5  # the miss this guards against

@@ -59,6 +59,9 @@ __all__ = ["BestResponse", "BestResponseOptions", "NashGap", "best_response", "c
 #: Starts polished besides the given ones when the global search runs (``n_polished=None``).
 GLOBAL_POLISHED = 3
 
+#: Fewest fixed-point basins of the default global search (``n_basins=None``: ``max(4, M)``).
+MIN_BASINS = 4
+
 #: Largest default direction bank (``bank_size = 0``).
 BANK_MAX = 6000
 
@@ -108,8 +111,11 @@ class BestResponseOptions:
         at most :data:`BANK_MAX` and ``BANK_FLOP_BUDGET / M**3``).
     bank_per_vertex_squared : int, default 30
         Bank directions per squared vertex count when ``bank_size`` is 0.
-    n_basins : int, default 4
-        Distinct best bank entries refined by the fixed-point map.
+    n_basins : int or None, default None
+        Distinct best bank entries refined by the fixed-point map; None:
+        ``max(MIN_BASINS, M)`` (:data:`MIN_BASINS` = 4). On 20-region rings four
+        basins missed the global maximum (it lay in the 8th distinct screening
+        maximum, docs/certificates.md §6), so the default grows with the graph.
     n_fixed_point : int, default 40
         Iterations of the fixed-point map per basin.
     """
@@ -124,7 +130,7 @@ class BestResponseOptions:
     global_search: bool = True
     bank_size: int = 0
     bank_per_vertex_squared: int = 30
-    n_basins: int = 4
+    n_basins: int | None = None
     n_fixed_point: int = 40
 
     def __post_init__(self) -> None:
@@ -141,7 +147,8 @@ class BestResponseOptions:
                              f"{self.global_search!r}")
         _check_int("bank_size", self.bank_size, 0)
         _check_int("bank_per_vertex_squared", self.bank_per_vertex_squared, 1)
-        _check_int("n_basins", self.n_basins, 1)
+        if self.n_basins is not None:
+            _check_int("n_basins", self.n_basins, 1)
         _check_int("n_fixed_point", self.n_fixed_point, 1)
 
     def replace(self, **changes: Any) -> BestResponseOptions:
@@ -437,7 +444,8 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
         size = opts.bank_size or min(opts.bank_per_vertex_squared * M * M, BANK_MAX,
                                      int(BANK_FLOP_BUDGET / M ** 3))
         bank = direction_bank(game, size, seed)
-        found = costate_search(game, x0, Y, w, bank=bank, n_basins=opts.n_basins,
+        n_basins = opts.n_basins if opts.n_basins is not None else max(MIN_BASINS, M)
+        found = costate_search(game, x0, Y, w, bank=bank, n_basins=n_basins,
                                n_iter=opts.n_fixed_point, directions=[*grads, *Y])
         cands.extend((t_s, u_s) for _, t_s, u_s, _ in found)
     vals: list[float] = []
