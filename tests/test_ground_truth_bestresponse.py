@@ -239,41 +239,62 @@ def test_anderson_costate_search_values_are_exact():
 
 
 
-# ring20 state 1 (seed 11, second Dirichlet(1) pair): player 2's final density in the pair
-# the solver returned before the fix (an input here), and the final density of the
-# independent audit's best deviation for player 1 (audit_best_response, AuditOptions(starts=2)),
-# re-simulated exactly from its controls (docs/certificates.md §6).
-_RING20_Y = np.array([
-    2.3628707866428730e-02, 1.4635291362663225e-01, 1.9687031985762080e-03,
-    5.5358199392518360e-03, 6.1670719783057460e-03, 2.2331387873733285e-02,
-    3.7454029232340806e-02, 2.6981515312546939e-01, 3.2504673842644778e-02,
-    5.3921597622066052e-05, 4.4490333483835585e-04, 3.1615390561136039e-03,
-    7.2137437784076707e-03, 2.0776722098130564e-02, 3.2193681500555976e-01,
-    9.6049374976739550e-04, 3.7237813600312945e-03, 8.0749803915613524e-02,
-    2.9387227470870844e-03, 1.2281092673445860e-02])
-_RING20_AUDIT_X = np.array([
-    4.7552164170337387e-03, 5.6577680105247977e-03, 1.8285413279267651e-02,
-    3.4595130626835335e-02, 3.5826981440492361e-01, 4.0605378156948979e-02,
-    1.0152878099117845e-04, 1.9185246103818662e-03, 6.4085320739224860e-03,
-    1.1995550346757098e-02, 9.5353557073354876e-03, 1.0028191142729435e-02,
-    2.4600898982563174e-01, 9.6890285841419923e-03, 1.0439309012321155e-02,
-    1.0562542230806816e-01, 2.7147881677071920e-03, 1.9686836648269415e-03,
-    8.9257933416820243e-03, 1.1247158153796927e-01])
+
+# ring20 (seed 11, Dirichlet(1) pairs): the opponent's final density in a pair the solver
+# certified before the fix (an input here), and the final density of the independent
+# audit's best deviation (audit_best_response, AuditOptions(starts=2)), re-simulated exactly
+# from its controls, with the audit's payoff (docs/certificates.md §6). State 1, player 1
+# (missed by 4 basins); state 4, player 2 (missed by 20 = M basins).
+_RING20_CASES = {
+    "state1-player1": (1, 1, 4, 0.020302653517063854, [
+        2.3628707866428730e-02, 1.4635291362663225e-01, 1.9687031985762080e-03,
+        5.5358199392518360e-03, 6.1670719783057460e-03, 2.2331387873733285e-02,
+        3.7454029232340806e-02, 2.6981515312546939e-01, 3.2504673842644778e-02,
+        5.3921597622066052e-05, 4.4490333483835585e-04, 3.1615390561136039e-03,
+        7.2137437784076707e-03, 2.0776722098130564e-02, 3.2193681500555976e-01,
+        9.6049374976739550e-04, 3.7237813600312945e-03, 8.0749803915613524e-02,
+        2.9387227470870844e-03, 1.2281092673445860e-02], [
+        4.7552164170337387e-03, 5.6577680105247977e-03, 1.8285413279267651e-02,
+        3.4595130626835335e-02, 3.5826981440492361e-01, 4.0605378156948979e-02,
+        1.0152878099117845e-04, 1.9185246103818662e-03, 6.4085320739224860e-03,
+        1.1995550346757098e-02, 9.5353557073354876e-03, 1.0028191142729435e-02,
+        2.4600898982563174e-01, 9.6890285841419923e-03, 1.0439309012321155e-02,
+        1.0562542230806816e-01, 2.7147881677071920e-03, 1.9686836648269415e-03,
+        8.9257933416820243e-03, 1.1247158153796927e-01]),
+    "state4-player2": (4, 2, 20, 0.01666314455033594, [
+        2.5878968226569123e-03, 3.6676551043260137e-03, 5.4527078923579308e-03,
+        2.4907197785325408e-01, 7.9374372174465543e-04, 3.3044383681571552e-03,
+        1.5722689534590037e-01, 2.9119664742708955e-04, 3.9858308173467021e-02,
+        4.0418721037459764e-03, 8.2163605462358472e-03, 7.0303879028139008e-03,
+        1.5397050203576566e-02, 1.6770559289196213e-01, 2.5043164750533867e-03,
+        1.1626222466866397e-02, 2.2027440299678853e-02, 2.5678830822631105e-01,
+        4.1385768809639567e-02, 1.0218601448255913e-03], [
+        3.0683273527321742e-02, 5.5636891790527693e-02, 2.9836747437065086e-01,
+        2.6488415278793616e-03, 1.4968627961689690e-02, 1.6628145877154582e-01,
+        4.8131378529066571e-03, 4.3368895731038748e-02, 4.2072710716189749e-03,
+        1.1664468039647817e-02, 2.0628359509219551e-02, 1.8289658814731230e-01,
+        8.5351666934755897e-03, 9.5434503808293717e-03, 9.1635771421445758e-02,
+        1.3113230289773844e-03, 3.6592232028655643e-02, 6.7198599726320967e-04,
+        3.5981306693653112e-03, 1.1946651478628317e-02]),
+}
 
 
 @pytest.mark.slow
-def test_ring20_best_response_reaches_the_audit_deviation():
-    """The default search (basins growing with M) reaches the audit's deviation; 4 did not."""
+@pytest.mark.parametrize("case", sorted(_RING20_CASES))
+def test_ring20_best_response_reaches_the_audit_deviation(case):
+    """The default search (2 M basins) reaches the audit's deviation; fewer basins did not."""
     from swarmocp.groundtruth._bestresponse import response_objective
 
+    state, player, old_basins, audit_payoff, y, x_audit = _RING20_CASES[case]
+    Y, x_audit = np.array(y), np.array(x_audit)
     game = so.SwarmGame(graph=so.Graph.ring(20), horizon=2.5, alpha=1.0, name="ring20")
     rng = np.random.default_rng(11)
-    for _ in range(2):
-        x1, _x2 = rng.dirichlet(np.ones(20), size=2)
-    audit_value = response_objective(game, _RING20_AUDIT_X, _RING20_Y[None, :], np.ones(1))[0]
-    assert abs(_RING20_AUDIT_X.sum() - 1.0) < 1e-12
-    assert abs(audit_value - 0.020302653517063854) < 1e-12  # the audit's reported payoff
-    br = best_response(game, 1, x1, _RING20_Y)
+    for _ in range(state + 1):
+        x0 = rng.dirichlet(np.ones(20), size=2)[player - 1]
+    audit_value = response_objective(game, x_audit, Y[None, :], np.ones(1))[0]
+    assert abs(x_audit.sum() - 1.0) < 1e-12
+    assert abs(audit_value - audit_payoff) < 1e-12
+    br = best_response(game, player, x0, Y)
     assert br.payoff >= audit_value - 1e-9
-    old = best_response(game, 1, x1, _RING20_Y, n_basins=4)
-    assert old.payoff < audit_value - 1e-5  # the miss this guards against
+    old = best_response(game, player, x0, Y, n_basins=old_basins)
+    assert old.payoff < audit_value - 1e-6  # the miss this guards against

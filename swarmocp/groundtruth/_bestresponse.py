@@ -59,8 +59,11 @@ __all__ = ["BestResponse", "BestResponseOptions", "NashGap", "best_response", "c
 #: Starts polished besides the given ones when the global search runs (``n_polished=None``).
 GLOBAL_POLISHED = 3
 
-#: Fewest fixed-point basins of the default global search (``n_basins=None``: ``max(4, M)``).
+#: Fewest fixed-point basins of the default global search (``n_basins=None``).
 MIN_BASINS = 4
+
+#: Fixed-point basins per vertex of the default global search: ``max(MIN_BASINS, 2 M)``.
+BASINS_PER_VERTEX = 2
 
 #: Largest default direction bank (``bank_size = 0``).
 BANK_MAX = 6000
@@ -113,9 +116,10 @@ class BestResponseOptions:
         Bank directions per squared vertex count when ``bank_size`` is 0.
     n_basins : int or None, default None
         Distinct best bank entries refined by the fixed-point map; None:
-        ``max(MIN_BASINS, M)`` (:data:`MIN_BASINS` = 4). On 20-region rings four
-        basins missed the global maximum (it lay in the 8th distinct screening
-        maximum, docs/certificates.md §6), so the default grows with the graph.
+        ``max(MIN_BASINS, BASINS_PER_VERTEX * M)`` (4 and 2). On 20-region rings
+        four basins missed the global maximum (it lay in the 8th, 8th and 31st
+        distinct screening maxima of three states, docs/certificates.md §6), so the
+        default grows with the graph.
     n_fixed_point : int, default 40
         Iterations of the fixed-point map per basin.
     """
@@ -444,7 +448,9 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
         size = opts.bank_size or min(opts.bank_per_vertex_squared * M * M, BANK_MAX,
                                      int(BANK_FLOP_BUDGET / M ** 3))
         bank = direction_bank(game, size, seed)
-        n_basins = opts.n_basins if opts.n_basins is not None else max(MIN_BASINS, M)
+        n_basins = opts.n_basins
+        if n_basins is None:
+            n_basins = max(MIN_BASINS, BASINS_PER_VERTEX * M)
         found = costate_search(game, x0, Y, w, bank=bank, n_basins=n_basins,
                                n_iter=opts.n_fixed_point, directions=[*grads, *Y])
         cands.extend((t_s, u_s) for _, t_s, u_s, _ in found)
