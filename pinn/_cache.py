@@ -35,6 +35,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from swarmocp._io import sha256_file
+
 __all__ = ["CACHE_VERSION", "PoolInfo", "cache_key", "default_cache_dir", "ground_truth_pool"]
 
 #: Bump when the meaning of a cache entry changes (what is stored, how it is split).
@@ -75,14 +77,6 @@ def _slug(name: str) -> str:
     return s or "game"
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 class PoolInfo(dict):
     """What :func:`ground_truth_pool` did: ``path``, ``key``, ``reused``, ``rebuilt`` (why),
     ``extended_from``, ``n`` (samples in the entry), ``wall_s``, ``cpu_s``, ``waited_s``."""
@@ -98,7 +92,7 @@ def _valid(path: Path, digest: Path, ident: dict[str, Any], n: int) -> str | Non
         want = digest.read_text().split()[0]
     except (OSError, IndexError):
         return "no digest (unfinished or foreign file)"
-    if _sha256(path) != want:
+    if sha256_file(path) != want:
         return "digest mismatch (corrupted file)"
     try:
         meta = read_meta(path)
@@ -200,7 +194,7 @@ def ground_truth_pool(game: Any, n: int, *, seed: int = 0, grid_intervals: int =
                 generate_dataset(game, entry, **kw)
             from swarmocp._io import atomic_write_text
 
-            atomic_write_text(digest, f"{_sha256(entry)}  {entry.name}\n")
+            atomic_write_text(digest, f"{sha256_file(entry)}  {entry.name}\n")
             info["n"] = n
     finally:
         lock.release()

@@ -52,11 +52,6 @@ builds that Jacobian in a fraction of a second where SX takes tens of seconds;
 
 from __future__ import annotations
 
-import hashlib
-import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -64,8 +59,8 @@ import casadi as ca
 import numpy as np
 from torch import nn
 
-from swarmocp._io import atomic_path, atomic_write_text
-from swarmocp.export import c_prefix
+from swarmocp._io import sha256_file
+from swarmocp.export import c_prefix, write_function_set
 from swarmocp.symbolic import symbolic
 
 from .network import MLP, ValueNetwork
@@ -210,14 +205,6 @@ def casadi_policy(model: Any, *, smooth: bool, kind: str = "MX") -> ca.Function:
     return _functions(model, kind)["pinn_policy_smooth" if smooth else "pinn_policy"]
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def export_policy(model: Any, out_dir: str | Path, *, model_path: str | Path | None = None,
                   kind: str = "MX") -> dict[str, Any]:
     """Write the model's four CasADi functions to ``out_dir``.
@@ -259,36 +246,11 @@ def export_policy(model: Any, out_dir: str | Path, *, model_path: str | Path | N
     manifest: dict[str, Any] = {
         "version": POLICY_MANIFEST_VERSION, "swarmocp_version": __version__, "game": game.name,
         "model": None if model_path is None else str(model_path),
-        "model_sha256": None if model_path is None else _sha256(Path(model_path)),
+        "model_sha256": None if model_path is None else sha256_file(model_path),
         "network": {"width": net.mlp.out.in_features, "depth": len(net.mlp.hidden),
                     "terminal": net.terminal, "share_players": net.share_players,
                     "dtype": dtype},
         "kind": kind, "c_source": f"{cname}.c", "c_header": f"{cname}.h", "c_prefix": prefix,
         "functions": {}}
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    try:
-        cg = ca.CodeGenerator(f"{cname}.c", {"with_header": True})
-        for name, fn in fns.items():
-            with atomic_path(out / f"{name}.casadi") as tmp:
-                fn.save(str(tmp))
-            cg.add(prefixed[name])
-            manifest["functions"][name] = {
-                "c_symbol": prefix + name,
-                "inputs": {fn.name_in(i): list(fn.size_in(i)) for i in range(fn.n_in())},
-                "outputs": {fn.name_out(i): list(fn.size_out(i)) for i in range(fn.n_out())},
-            }
-        tmpdir = Path(tempfile.mkdtemp(prefix=".export-", dir=out))
-        try:
-            cg.generate(str(tmpdir) + "/")
-            for f in sorted(tmpdir.iterdir()):
-                os.replace(f, out / f.name)
-        finally:
-            shutil.rmtree(tmpdir, ignore_errors=True)
-        atomic_write_text(out / "game.toml", game.to_toml())
-        atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=2) + "\n")
-    except BaseException:
-        if created:
-            shutil.rmtree(out, ignore_errors=True)
-        raise
-    return manifest
+    return write_function_set(out, fns, prefixed, cname=cname, prefix=prefix,
+                              manifest=manifest, game=game)

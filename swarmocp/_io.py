@@ -8,12 +8,14 @@ destination is left untouched.
 
 from __future__ import annotations
 
+import hashlib
 import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_write_with"]
+__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_write_with",
+           "sha256_file"]
 
 
 @contextmanager
@@ -53,3 +55,12 @@ def atomic_write_with(path: str | Path, writer: Callable[[Path], object], *,
     with atomic_path(path, suffix=suffix) as tmp:
         writer(tmp)
     return Path(path)
+
+
+def sha256_file(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes, read in 1 MiB blocks."""
+    h = hashlib.sha256()
+    with Path(path).open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

@@ -8,6 +8,7 @@ import re
 import shutil
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 
@@ -15,7 +16,7 @@ from ._io import atomic_path, atomic_write_text
 from .game import SwarmGame
 from .symbolic import build_functions, symbolic
 
-__all__ = ["MANIFEST_VERSION", "c_prefix", "export_model"]
+__all__ = ["MANIFEST_VERSION", "c_prefix", "export_model", "write_function_set"]
 
 #: Version of ``manifest.json`` (docs/outputs.md).
 MANIFEST_VERSION = 1
@@ -35,7 +36,7 @@ def c_prefix(game: SwarmGame) -> str:
     return name
 
 
-def export_model(game: SwarmGame, out_dir: str | Path) -> dict[str, object]:
+def export_model(game: SwarmGame, out_dir: str | Path) -> dict[str, Any]:
     """Write the game's functions to ``out_dir``.
 
     Files written:
@@ -61,19 +62,32 @@ def export_model(game: SwarmGame, out_dir: str | Path) -> dict[str, object]:
     prefixed = build_functions(game, prefix)
     from ._version import __version__
 
-    manifest: dict[str, object] = {"version": MANIFEST_VERSION, "swarmocp_version": __version__,
+    manifest: dict[str, Any] = {"version": MANIFEST_VERSION, "swarmocp_version": __version__,
                                    "game": game.name, "c_source": f"{cname}.c",
                                    "c_header": f"{cname}.h", "c_prefix": prefix,
                                    "functions": {}}
+    return write_function_set(out, model.functions, prefixed, cname=cname, prefix=prefix,
+                              manifest=manifest, game=game)
+
+
+def write_function_set(out: Path, functions: dict[str, ca.Function],
+                       prefixed: dict[str, ca.Function], *, cname: str, prefix: str,
+                       manifest: dict[str, Any], game: SwarmGame) -> dict[str, Any]:
+    """Write ``functions`` as ``.casadi`` files, C code of ``prefixed``, game and manifest.
+
+    Shared by :func:`export_model` and :func:`pinn.casadi_model.export_policy`.
+    ``manifest["functions"]`` receives each function's C symbol and input/output
+    shapes. A directory this call creates is removed again if writing fails.
+    """
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     try:
         cg = ca.CodeGenerator(f"{cname}.c", {"with_header": True})
-        for name, fn in model.functions.items():
+        for name, fn in functions.items():
             with atomic_path(out / f"{name}.casadi") as tmp:
                 fn.save(str(tmp))
             cg.add(prefixed[name])
-            manifest["functions"][name] = {  # type: ignore[index]
+            manifest["functions"][name] = {
                 "c_symbol": prefix + name,
                 "inputs": {fn.name_in(i): list(fn.size_in(i)) for i in range(fn.n_in())},
                 "outputs": {fn.name_out(i): list(fn.size_out(i)) for i in range(fn.n_out())},
