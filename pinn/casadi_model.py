@@ -133,7 +133,10 @@ def _functions(model: Any, kind: str, prefix: str = "") -> dict[str, ca.Function
     fns = symbolic(net.game)
     V = _value_expr(net, t, x1, x2)
     d1, d2 = ca.jacobian(V, x1), ca.jacobian(V, x2)
-    lam1, lam2 = d1[0, :].T, d2[1, :].T  # each player's own costate grad_{x_j} V_j
+    # each player's own costate grad_{x_j} V_j by its own reverse sweep: a law (or one
+    # player's output of it) then carries one adjoint of the network per player, not the
+    # full Jacobians (their other rows are not needed); about 1.4x cheaper to differentiate
+    lam1, lam2 = ca.gradient(V[0], x1), ca.gradient(V[1], x2)
     k = sym.sym("k")
     txx = [t, x1, x2]
     names = ["t", "x1", "x2"]

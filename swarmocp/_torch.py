@@ -29,6 +29,7 @@ from typing import Any
 import torch
 
 from ._io import atomic_write_with
+from ._workers import available_cores
 
 __all__ = [
     "apply_threads",
@@ -129,14 +130,6 @@ def atomic_save(obj: Any, path: str | Path) -> Path:
 
 
 # ----------------------------------------------------------------------------- threads
-def available_cores() -> int:
-    """CPU cores this process may run on (its affinity mask where the OS has one)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
-
-
 def auto_threads(cores: int | None = None) -> int:
     """The ``"auto"`` thread count for ``cores`` usable cores (default: this machine's).
 

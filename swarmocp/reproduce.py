@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from ._io import atomic_write_text
+from ._workers import available_cores
 from .cases import get_case
 from .dataset import generate_dataset, load_dataset
 from .game import SwarmGame
@@ -352,7 +353,7 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
                                    temperature_alpha=b.temperature_alpha,
                                    budgets={"mode": mode, **{k: v for k, v in b.describe()
                                                            .items() if k != "key"}},
-                                   progress=prog)
+                                   progress=prog, workers=workers or available_cores())
                 _write_inputs(metrics_path, inputs)
                 stages["report"] = time.perf_counter() - ts
             info["metrics"] = {k: metrics[k] for k in ("case", "ground_truth", "methods",

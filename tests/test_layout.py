@@ -42,7 +42,7 @@ PACKAGES = ("swarmocp", "pinn", "nashq")
 #: pattern that matches it.
 LAYERS: list[list[str]] = [
     # model data and helpers that import nothing from the project
-    ["swarmocp._io", "swarmocp._version", "swarmocp.graph", "swarmocp.states",
+    ["swarmocp._io", "swarmocp._workers", "swarmocp._version", "swarmocp.graph", "swarmocp.states",
      "swarmocp.algebra", "swarmocp.configfile", "swarmocp.bimatrix", "swarmocp._torch"],
     # the game value and its presets
     ["swarmocp.game", "swarmocp.cases"],

@@ -49,6 +49,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "opponent's feedback law, the opponent reacting) on the first N certified "
                    "states (default 0: not computed; a best-response search per state and "
                    "player)")
+    p.add_argument("--workers", type=positive_int, default=1, metavar="N",
+                   help="worker processes of the --exploitability searches (default 1; the "
+                   "numbers do not depend on it)")
     p.add_argument("--threads", type=_threads_type(), metavar="N|auto",
                    help="torch intra-op threads for the PINN / Nash-DQN models (default auto: "
                    "1 on machines with at most 4 cores)")
@@ -119,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
         metrics = validate(ds, methods, args.out, dt=args.dt, n_states=args.n_states,
                            n_gap=args.n_gap, n_guided=args.n_guided,
                            open_loop_replay=args.open_loop,
-                           n_exploitability=args.exploitability)
+                           n_exploitability=args.exploitability, workers=args.workers)
     if args.json:
         print_json(metrics)
     else:

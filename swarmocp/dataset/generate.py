@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from .._io import atomic_path
+from .._workers import limit_threads
 from ..game import SwarmGame
 from ..states import SAMPLERS, sample_states
 from .format import (
@@ -321,24 +322,13 @@ def _run_serial(tasks, submit_args):
         yield solve_chunk(*submit_args(task))
 
 
-_WORKER_LIMITS: list[Any] = []
-
-
-def _worker_init() -> None:
-    """One BLAS thread per worker: the solver's matrices are tiny, and idle BLAS threads
-    spinning beside the other workers cost ~10% of the throughput on a 2-core machine."""
-    from threadpoolctl import threadpool_limits
-
-    _WORKER_LIMITS.append(threadpool_limits(limits=1))
-
-
 def _run_pool(tasks, submit_args, workers: int):
     # forkserver: workers fork from a clean server process that has already imported the
     # solver, so they start in milliseconds without inheriting this process's threads.
     ctx = get_context("forkserver")
     ctx.set_forkserver_preload(["swarmocp.dataset.sample", "swarmocp.groundtruth"])
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                             initializer=_worker_init) as pool:
+                             initializer=limit_threads) as pool:
         pending = set()
         it = iter(tasks)
         try:

@@ -115,13 +115,13 @@ def states_used(ds: GroundTruthDataset, n_states: int | None = None) -> int:
 
 def _exploitability(game: SwarmGame, policy: Policy, x1: np.ndarray, x2: np.ndarray,
                     extra: list[list[OpenLoopSchedule]], dt: float,
-                    progress: bool | None) -> tuple[Any, float]:
+                    progress: bool | None, workers: int = 1) -> tuple[Any, float]:
     """:func:`swarmocp.exploit.exploitability` at the report's simulator step, and its seconds."""
     from ..exploit import FeedbackBestResponseOptions, exploitability
 
     t0 = time.perf_counter()
     ex = exploitability(game, policy, x1, x2, options=FeedbackBestResponseOptions(dt=dt),
-                        extra_schedules=extra, progress=progress)
+                        extra_schedules=extra, progress=progress, workers=workers)
     return ex, time.perf_counter() - t0
 
 
@@ -152,7 +152,7 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
              temperature_methods: dict[str, tuple[SwarmGame, Policy]] | None = None,
              temperature_alpha: float | None = 20.0, open_loop_replay: bool = False,
              n_exploitability: int = 0, budgets: dict[str, Any] | None = None,
-             progress: bool | None = None) -> dict[str, Any]:
+             progress: bool | None = None, workers: int = 1) -> dict[str, Any]:
     """Compare ``methods`` with the dataset's certified ground truth and write the report.
 
     Parameters
@@ -193,15 +193,23 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
         are tried as deviations too, so it is never below that lower bound.
     budgets : dict, optional
         Training budgets to state in the report (``swarmocp reproduce`` passes them).
+    progress : bool, optional
+        Progress bars (default: when stderr is a terminal).
+    workers : int, default 1
+        Worker processes of the exploitability searches (``exploitability(workers=)``);
+        the numbers do not depend on it.
 
     Raises
     ------
     ValueError
         Before any work, for a dataset without certified states, no method, an ``out_dir``
-        that is a file, or ``n_exploitability`` not an integer in ``[0, states used]``.
+        that is a file, ``n_exploitability`` not an integer in ``[0, states used]``, or
+        ``workers`` not a positive integer.
     """
 
     _check_count("n_exploitability", n_exploitability)
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
+        raise ValueError(f"`workers` must be an integer >= 1; got {workers!r}")
     ds = dataset if isinstance(dataset, GroundTruthDataset) else load_dataset(dataset)
     label = (ds.path or "<memory>") if isinstance(dataset, GroundTruthDataset) else str(dataset)
     if not np.any(ds.done & ds.certified):
@@ -224,7 +232,7 @@ def validate(dataset: str | Path | GroundTruthDataset, methods: dict[str, Policy
                          guided_method=guided_method, temperature_methods=temperature_methods,
                          temperature_alpha=temperature_alpha, open_loop_replay=open_loop_replay,
                          n_exploitability=int(n_exploitability), budgets=budgets,
-                         progress=progress)
+                         progress=progress, workers=workers)
     except BaseException:
         if created and not any(out.iterdir()):
             shutil.rmtree(out, ignore_errors=True)
@@ -252,7 +260,7 @@ def _num(v: Any) -> str:
 def _validate(ds: GroundTruthDataset, label: str, methods: dict[str, Policy], out: Path, *,
               dt, n_states, n_gap, n_figure_states, n_guided, guided_method,
               temperature_methods, temperature_alpha, open_loop_replay, n_exploitability,
-              budgets, progress) -> dict[str, Any]:
+              budgets, progress, workers) -> dict[str, Any]:
     from .._version import __version__
     from ..groundtruth import solve_open_loop
 
@@ -405,7 +413,7 @@ def _validate(ds: GroundTruthDataset, label: str, methods: dict[str, Policy], ou
                      [sch for sch in [ds.schedule(int(i))] if sch is not None]
                      for s, i in enumerate(expl_idx)]
             ex, ex_s = _exploitability(game, policy, ds.x1_0[expl_idx], ds.x2_0[expl_idx],
-                                       extra, dt, progress)
+                                       extra, dt, progress, workers)
             gains[name] = np.asarray(ex.gain, float)
             expl_s[name] = np.nansum(np.asarray(ex.seconds, float), axis=1)
         metrics["methods"][name].update(_exploitability_metrics(ex, ex_s))
