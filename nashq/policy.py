@@ -24,7 +24,7 @@ import torch
 
 from swarmocp import SwarmGame
 from swarmocp._io import atomic_write_text
-from swarmocp._torch import atomic_save, resolve_device, resolve_dtype
+from swarmocp._torch import atomic_save, blockwise, resolve_device, resolve_dtype
 from swarmocp._torch import safe_load as safe_torch_load
 
 from .agent import NashDQNAgent, QNetwork
@@ -82,7 +82,13 @@ class NashQPolicy:
         """Stage game ``(Q_1, Q_2)``, each ``(..., |A1|, |A2|)``."""
         obs = torch.as_tensor(observation(self.game, x1, x2, t), device=self._device,
                               dtype=self._dtype)
-        return (self.q[0](obs).double().cpu().numpy(), self.q[1](obs).double().cpu().numpy())
+        lead = obs.shape[:-1]
+        flat = obs.reshape(-1, obs.shape[-1])
+        # block-wise: a row's Q-values (and so its stage-game choice) do not depend on the
+        # rest of the batch
+        q1, q2 = blockwise(lambda o: (self.q[0](o), self.q[1](o)), flat)
+        return (q1.double().cpu().numpy().reshape(*lead, *q1.shape[1:]),
+                q2.double().cpu().numpy().reshape(*lead, *q2.shape[1:]))
 
     def control(self, t: float, x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         x1 = np.asarray(x1, dtype=float)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from swarmocp._torch import atomic_save, resolve_device, resolve_dtype, safe_load
+from swarmocp._torch import atomic_save, blockwise, resolve_device, resolve_dtype, safe_load
 from swarmocp.game import SwarmGame
 
 from .casadi_model import casadi_policy, casadi_value
@@ -68,7 +68,7 @@ class PINNModel:
         """``(V1, V2)`` at time ``t``, shape ``(..., 2)``."""
         a, b, tau, lead = self._batch(t, x1, x2)
         with torch.no_grad():
-            v = self.network(a, b, tau)
+            v = blockwise(self.network, a, b, tau)
         return v.cpu().numpy().astype(float).reshape(*lead, 2)
 
     def value_and_grad(self, t: Any, x1: Any, x2: Any) -> dict[str, np.ndarray]:
@@ -78,7 +78,7 @@ class PINNModel:
         """
         a, b, tau, lead = self._batch(t, x1, x2)
         with torch.no_grad():
-            ev = self.network.evaluate(a, b, tau)
+            ev = blockwise(self.network.evaluate, a, b, tau)
         m = self.game.n_vertices
         f = lambda v: v.cpu().numpy().astype(float)  # noqa: E731
         return {"value": f(ev.value).reshape(*lead, 2),
@@ -96,11 +96,15 @@ class PINNModel:
     def control(self, t: float, x1: np.ndarray, x2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a, b, tau, lead = self._batch(t, x1, x2)
         with torch.no_grad():
-            ev = self.network.evaluate(a, b, tau)
-            u1, u2 = nash_controls(self.game, ev, a, b)
+            # block-wise: a row's control does not depend on the rest of the batch
+            u1, u2 = blockwise(self._controls, a, b, tau)
         e = self.game.n_edges
         return (u1.cpu().numpy().astype(float).reshape(*lead, e),
                 u2.cpu().numpy().astype(float).reshape(*lead, e))
+
+    def _controls(self, a: torch.Tensor, b: torch.Tensor, tau: torch.Tensor
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
+        return nash_controls(self.game, self.network.evaluate(a, b, tau), a, b)
 
     # ----------------------------------------------------------------- CasADi
     def casadi_law(self) -> Any:

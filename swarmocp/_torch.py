@@ -11,6 +11,8 @@ swarmocp`` never does).
   such a file (and a truncated or foreign one) is a ``ValueError`` naming it.
 * :func:`atomic_save` writes ``torch.save`` archives through
   :mod:`swarmocp._io`: the file appears whole or not at all.
+* :func:`blockwise` evaluates a batched function in blocks of one fixed shape,
+  so that a row's result does not depend on the other rows of its batch.
 * :func:`resolve_threads`, :func:`apply_threads` and :func:`use_threads` choose
   torch's intra-op thread count deliberately (:func:`auto_threads`); the
   command-line side (``--threads``) is ``swarmocp.cli.train_pinn.parse_threads``.
@@ -32,10 +34,12 @@ from ._io import atomic_write_with
 from ._workers import available_cores
 
 __all__ = [
+    "BLOCK_ROWS",
     "apply_threads",
     "atomic_save",
     "auto_threads",
     "available_cores",
+    "blockwise",
     "resolve_device",
     "resolve_dtype",
     "resolve_threads",
@@ -186,3 +190,53 @@ def use_threads(value: int | str | None) -> Iterator[int]:
     finally:
         if torch.get_num_threads() != previous:
             torch.set_num_threads(previous)
+
+
+# ----------------------------------------------------------------------------- batches
+#: Rows of every block that :func:`blockwise` evaluates.
+BLOCK_ROWS = 256
+
+
+def blockwise(fn: Any, *inputs: torch.Tensor, rows: int = BLOCK_ROWS) -> Any:
+    """``fn(*inputs)`` evaluated on blocks of exactly ``rows`` rows, concatenated.
+
+    Torch's matrix products and vectorized kernels choose their code path by
+    shape, so the same row evaluated in batches of different sizes differs in
+    the last bits (measured here: 6e-8 in a float32 Q-network, 2.5e-7 in a PINN
+    gradient). A feedback law that is discontinuous in its input (bang-bang, an
+    argmax over actions) turns such a difference into a different control on
+    rare states, so a simulated payoff would depend on which other states were
+    simulated with it. Every block here has the shape ``(rows, ...)`` (the last
+    one padded by repeating its last row): a row's result depends on that row
+    alone (``tests/test_torch_helpers.py`` checks it bitwise).
+
+    Parameters
+    ----------
+    fn : callable
+        Row-wise batched function of tensors ``(N, ...)``; returns a tensor or a
+        (named) tuple of tensors with leading dimension ``N``.
+    inputs : Tensor
+        Same leading dimension ``N``.
+    rows : int
+        Block size.
+    """
+    n = inputs[0].shape[0]
+    parts = []
+    for start in range(0, max(n, 1), rows):
+        block = [x[start:start + rows] for x in inputs]
+        k = block[0].shape[0]
+        if k < rows:
+            block = [torch.cat([b, b[-1:].expand(rows - k, *b.shape[1:])]) if k else
+                     torch.zeros((rows, *b.shape[1:]), dtype=b.dtype, device=b.device)
+                     for b in block]
+        out = fn(*block)
+        parts.append(out[:k] if isinstance(out, torch.Tensor) else
+                     _like(out, [o[:k] for o in out]))
+    if isinstance(parts[0], torch.Tensor):
+        return torch.cat(parts)
+    return _like(parts[0], [torch.cat(col) for col in zip(*parts, strict=True)])
+
+
+def _like(proto: Any, items: list[torch.Tensor]) -> Any:
+    """``items`` as the tuple type of ``proto`` (a plain or a named tuple)."""
+    return type(proto)(*items) if hasattr(proto, "_fields") else tuple(items)

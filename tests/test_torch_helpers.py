@@ -201,3 +201,52 @@ def test_no_import_cycles(pkg: str) -> None:
     for m in graph:
         if not state.get(m):
             visit(m, [])
+
+
+def test_blockwise_rows_do_not_depend_on_their_batch() -> None:
+    # a float32 MLP evaluated in batches of different sizes differs in the last bits
+    # (BLAS and vectorized kernels choose paths by shape); block-wise it is bitwise the same
+    from swarmocp._torch import BLOCK_ROWS, blockwise
+
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(7, 128), torch.nn.Tanh(),
+                              torch.nn.Linear(128, 128), torch.nn.Tanh(),
+                              torch.nn.Linear(128, 2))
+    x = torch.rand(3 * BLOCK_ROWS + 17, 7)
+    with torch.no_grad():
+        ref = blockwise(net, x)
+        pair = blockwise(lambda v: (net(v), 2 * net(v)), x[5:40])
+        assert ref.shape == (x.shape[0], 2)
+        for lo, hi in ((0, 1), (11, 12), (3, 300), (200, x.shape[0]), (0, 0)):
+            assert torch.equal(blockwise(net, x[lo:hi]), ref[lo:hi])
+        perm = torch.randperm(x.shape[0])
+        assert torch.equal(blockwise(net, x[perm]), ref[perm])
+        assert isinstance(pair, tuple) and torch.equal(pair[0], ref[5:40])
+        assert torch.equal(pair[1], 2 * ref[5:40])
+
+
+def test_policies_give_a_state_the_same_control_in_any_batch() -> None:
+    # what makes a simulated payoff independent of the states simulated with it
+    import numpy as np
+
+    from nashq import NashQConfig
+    from nashq.agent import NashDQNAgent
+    from nashq.env import control_vertices
+    from nashq.policy import NashQPolicy
+    from pinn import PINNConfig, PINNModel, ValueNetwork
+
+    game = so.get_case("four-region")
+    torch.manual_seed(0)
+    cfg = PINNConfig(width=64, depth=3, device="cpu")
+    pinn = PINNModel(ValueNetwork(game, width=64, depth=3), game, cfg)
+    n_act = control_vertices(game).shape[0]
+    agent = NashDQNAgent(2 * game.n_vertices + 1, n_act, NashQConfig(device="cpu"))
+    dqn = NashQPolicy.from_agent(agent, game)
+    x1, x2 = so.sample_states(game.n_vertices, 600, seed=4)
+    for pol in (pinn, dqn):
+        u1, u2 = pol.control(0.8, x1, x2)
+        for lo, hi in ((0, 1), (37, 38), (100, 420), (599, 600)):
+            a, b = pol.control(0.8, x1[lo:hi], x2[lo:hi])
+            assert np.array_equal(a, u1[lo:hi]) and np.array_equal(b, u2[lo:hi])
+        v = pinn.value_and_grad(0.8, x1, x2)["grad_x1"]
+        assert np.array_equal(pinn.value_and_grad(0.8, x1[7:8], x2[7:8])["grad_x1"], v[7:8])
