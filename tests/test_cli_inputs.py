@@ -360,6 +360,12 @@ def test_validate_refuses_more_exploitability_states_than_certified(tmp_path, ca
         assert (f"--exploitability must be at most the number of certified states used "
                 f"({used}); got {argv[1]}") in err
         assert not out.exists()
+    assert main(["validate", "--data", str(data), "--open-loop", "--out", str(out),
+                 "--exploitability", "1", "--workers", "0"]) == 2
+    err = capsys.readouterr().err
+    _one_line(err)
+    assert "argument --workers: must be an integer >= 1; got 0" in err
+    assert not out.exists()
 
 
 # ---------------------------------------------------------------------- item 6
