@@ -206,9 +206,9 @@ def blockwise(fn: Any, *inputs: torch.Tensor, rows: int = BLOCK_ROWS) -> Any:
     gradient, 1e-9 in a closed-loop payoff). A feedback law that is discontinuous
     in its input (bang-bang, an argmax over actions) can turn such a difference
     into a different control on rare states, so a simulated payoff would depend on
-    which other states were simulated with it. Every block here has the shape ``(rows, ...)`` (the last
-    one padded by repeating its last row): a row's result depends on that row
-    alone (``tests/test_torch_helpers.py`` checks it bitwise).
+    which other states were simulated with it. Every block here has the shape
+    ``(rows, ...)`` (the last one padded by repeating its last row): a row's result
+    depends on that row alone (``tests/test_torch_helpers.py`` checks it bitwise).
 
     Parameters
     ----------
