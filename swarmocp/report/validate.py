@@ -101,6 +101,30 @@ def _feedback_gap_lower_bound(game: SwarmGame, policy: Policy, x1: np.ndarray, x
     return best - payoffs
 
 
+def _lower_bound_deviations(game: SwarmGame, x1: np.ndarray, x2: np.ndarray,
+                            y1: np.ndarray, y2: np.ndarray,
+                            schedules: list[OpenLoopSchedule | None]
+                            ) -> list[list[OpenLoopSchedule]]:
+    """The deviations of :func:`_feedback_gap_lower_bound`, per state.
+
+    The certified schedule (where there is one) and both players' open-loop best
+    responses to the opponent's realized closed-loop final density (``y1``, ``y2``:
+    ``(S, M)``); each schedule holds the same controls in both slots, so either
+    player tries each.
+    """
+    from ..groundtruth import best_response
+
+    cands: list[list[OpenLoopSchedule]] = []
+    for s, sch in enumerate(schedules):
+        c = [sch] if sch is not None else []
+        r1 = best_response(game, 1, x1[s], y2[s])
+        r2 = best_response(game, 2, x2[s], y1[s])
+        c.append(OpenLoopSchedule(times=r1.times, u1=r1.controls, u2=r1.controls))
+        c.append(OpenLoopSchedule(times=r2.times, u1=r2.controls, u2=r2.controls))
+        cands.append(c)
+    return cands
+
+
 def _check_count(name: str, value: Any) -> None:
     """A non-negative integer (``bool`` refused: ``True`` is not a count)."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
@@ -390,19 +414,9 @@ def _validate(ds: GroundTruthDataset, label: str, methods: dict[str, Policy], ou
             continue
         ev = evals[name]
         k = gap_idx.size
-        cands = []
-        for i in gap_idx:
-            sch = ds.schedule(int(i))
-            cands.append([sch] if sch is not None else [])
-        # Also the open-loop best response to the realized opponent final state.
-        from ..groundtruth import best_response
-
-        for s, i in enumerate(gap_idx):
-            y1, y2 = ev.trajectory.x1[s, -1], ev.trajectory.x2[s, -1]
-            r1 = best_response(game, 1, ds.x1_0[i], y2)
-            r2 = best_response(game, 2, ds.x2_0[i], y1)
-            cands[s].append(OpenLoopSchedule(times=r1.times, u1=r1.controls, u2=r1.controls))
-            cands[s].append(OpenLoopSchedule(times=r2.times, u1=r2.controls, u2=r2.controls))
+        cands = _lower_bound_deviations(game, ds.x1_0[gap_idx], ds.x2_0[gap_idx],
+                                        ev.trajectory.x1[:k, -1], ev.trajectory.x2[:k, -1],
+                                        [ds.schedule(int(i)) for i in gap_idx])
         lb = _feedback_gap_lower_bound(game, policy, ds.x1_0[gap_idx], ds.x2_0[gap_idx],
                                        ev.payoffs[:k], cands, dt)
         ex, ex_s = None, 0.0
