@@ -135,7 +135,8 @@ def _functions(model: Any, kind: str, prefix: str = "") -> dict[str, ca.Function
     d1, d2 = ca.jacobian(V, x1), ca.jacobian(V, x2)
     # each player's own costate grad_{x_j} V_j by its own reverse sweep: a law (or one
     # player's output of it) then carries one adjoint of the network per player, not the
-    # full Jacobians (their other rows are not needed); about 1.4x cheaper to differentiate
+    # full Jacobians (their other rows are not needed): cheaper to differentiate (an
+    # ad-hoc timing of the four-region NLP gradient: 171 -> 120 ms)
     lam1, lam2 = ca.gradient(V[0], x1), ca.gradient(V[1], x2)
     k = sym.sym("k")
     txx = [t, x1, x2]

@@ -202,7 +202,7 @@ def blockwise(fn: Any, *inputs: torch.Tensor, rows: int = BLOCK_ROWS) -> Any:
 
     Torch's matrix products and vectorized kernels choose their code path by
     shape, so the same row evaluated in batches of different sizes differs in
-    the last bits (measured here: 6e-8 in a float32 Q-network, 2.5e-7 in a PINN
+    the last bits (an ad-hoc check: 6e-8 in a float32 Q-network, 2.5e-7 in a PINN
     gradient, 1e-9 in a closed-loop payoff). A feedback law that is discontinuous
     in its input (bang-bang, an argmax over actions) can turn such a difference
     into a different control on rare states, so a simulated payoff would depend on
