@@ -238,6 +238,69 @@ def test_anderson_costate_search_values_are_exact():
     assert max(f[0] for f in fast) >= max(p[0] for p in plain) - 1e-9
 
 
+def test_step_grid_controls_are_exact_and_admissible():
+    """The batched step grid (issue 21): each row's control is bang-bang with switches on the
+    grid, its exact final state is the grid's, and the bank's flows are the grid's flows."""
+    from swarmocp.groundtruth._costate import BANK_STEPS, StepGrid, _batched_flows, _grid_steps
+
+    game = so.SwarmGame(graph=so.Graph.grid(2, 3), horizon=2.5, alpha=1.0, name="grid2x3-test")
+    rng = np.random.default_rng(8)
+    C = rng.normal(size=(40, 6))
+    x0 = rng.dirichlet(np.ones(6))
+    grid = StepGrid(game, 48)
+    steps = grid.sweep(C)
+    X = grid.final_states(steps, x0)
+    np.testing.assert_allclose(grid.flows(steps) @ x0, X, atol=1e-14)
+    np.testing.assert_allclose(X.sum(axis=1), 1.0, atol=1e-13)
+    g = game.graph
+    for r in range(0, 40, 7):
+        t, u = grid.control(steps, r)
+        assert np.all((u == g.u_min_array) | (u == g.u_max_array))
+        np.testing.assert_allclose(np.round(t / grid.delta), t / grid.delta, atol=1e-9)
+        np.testing.assert_allclose(forward(flows(game, t, u), x0)[-1], X[r], atol=1e-13)
+    # a second sweep reuses the kept flows and gives the same result, bit for bit
+    np.testing.assert_array_equal(grid.final_states(grid.sweep(C), x0), X)
+    bank_grid = StepGrid(game, _grid_steps(game, BANK_STEPS))
+    np.testing.assert_array_equal(_batched_flows(game, C), bank_grid.flows(bank_grid.sweep(C)))
+
+
+@pytest.mark.parametrize("graph", [so.Graph.ring(12), so.Graph.grid(3, 3)],
+                         ids=["ring12", "grid3x3"])
+def test_grid_stage_reaches_the_exact_search_maximum(graph):
+    """Cross-method: the default search (grid stage, 4 exact paths) reaches the maximum of the
+    search that refines every basin with the exact sweep (alpha = 1), on 6 seeded states."""
+    from swarmocp.groundtruth._bestresponse import response_objective
+    from swarmocp.groundtruth._costate import costate_search, direction_bank
+
+    game = so.SwarmGame(graph=graph, horizon=2.5, alpha=1.0, name="grid-stage-test")
+    M = game.n_vertices
+    bank = direction_bank(game, 30 * M * M, 0)
+    rng = np.random.default_rng(12)
+    for _ in range(6):
+        x0, y = rng.dirichlet(np.ones(M), size=2)
+        Y, w = _opponents(game, y, None)
+        exact = costate_search(game, x0, Y, w, bank=bank, n_basins=2 * M, directions=[y])
+        fast = costate_search(game, x0, Y, w, bank=bank, n_basins=2 * M, directions=[y],
+                              n_refined=4)
+        assert len(fast) <= 4 < len(exact)  # the grid stage ran
+        assert max(f[0] for f in fast) >= max(e[0] for e in exact) - 1e-9
+        for v, t, u, xT in fast:
+            xs = forward(flows(game, t, u), x0)[-1]
+            np.testing.assert_allclose(xs, xT, atol=1e-13)
+            assert abs(response_objective(game, xs, Y, w)[0] - v) <= 1e-12
+
+
+def test_refined_basins_default_depends_on_alpha():
+    from swarmocp.groundtruth._bestresponse import REFINED_BASINS, _refined
+
+    g = so.Graph.ring(6)
+    assert _refined(so.SwarmGame(graph=g, alpha=1.0), None, 12) == REFINED_BASINS
+    assert _refined(so.SwarmGame(graph=g, alpha=20.0), None, 12) == 12
+    assert _refined(so.SwarmGame(graph=g, alpha=20.0), 5, 12) == 5
+    with pytest.raises(ValueError, match="`n_refined` must be an integer >= 1; got 0"):
+        so.groundtruth.BestResponseOptions(n_refined=0)
+
+
 
 
 # ring20 (seed 11, Dirichlet(1) pairs): the opponent's final density in a pair the solver

@@ -65,6 +65,9 @@ MIN_BASINS = 4
 #: Fixed-point basins per vertex of the default global search: ``max(MIN_BASINS, 2 M)``.
 BASINS_PER_VERTEX = 2
 
+#: Basins refined with the exact sweep after the grid stage (``n_refined=None``, alpha <= 1).
+REFINED_BASINS = 4
+
 #: Largest default direction bank (``bank_size = 0``).
 BANK_MAX = 6000
 
@@ -74,6 +77,13 @@ BANK_FLOP_BUDGET = 2e8
 
 _GL_NODES = np.array([0.5 - np.sqrt(0.15), 0.5, 0.5 + np.sqrt(0.15)])
 _GL_WEIGHTS = np.array([5.0, 8.0, 5.0]) / 18.0
+
+
+def _refined(game: SwarmGame, n_refined: int | None, n_basins: int) -> int:
+    """The basins refined exactly: ``n_refined``, or its default (see the options)."""
+    if n_refined is not None:
+        return n_refined
+    return REFINED_BASINS if game.alpha <= 1 else n_basins
 
 
 def _check_int(name: str, value: Any, low: int) -> None:
@@ -121,7 +131,16 @@ class BestResponseOptions:
         distinct screening maxima of three states, docs/certificates.md §6), so the
         default grows with the graph.
     n_fixed_point : int, default 40
-        Iterations of the fixed-point map per basin.
+        Iterations of the fixed-point map per basin with the exact sweep.
+    n_refined : int or None, default None
+        Basins refined with the exact sweep when there are more: all ``n_basins``
+        first go through the same map on a batched uniform step grid (switches on the
+        grid, :class:`~swarmocp.groundtruth._costate.StepGrid`), and the best
+        ``n_refined`` distinct grid fixed points (with the caller's directions) are
+        refined exactly. ``n_refined >= n_basins``: every basin exactly, no grid stage.
+        None: :data:`REFINED_BASINS` where ``alpha <= 1`` (the payoff is convex and the
+        plain map ascends), every basin where ``alpha > 1`` (there the grid stage lost up
+        to 8e-5 on ten-region states at ``alpha = 20``: docs/ground_truth.md).
     """
 
     n_intervals: int = 24
@@ -136,6 +155,7 @@ class BestResponseOptions:
     bank_per_vertex_squared: int = 30
     n_basins: int | None = None
     n_fixed_point: int = 40
+    n_refined: int | None = None
 
     def __post_init__(self) -> None:
         _check_int("n_intervals", self.n_intervals, 1)
@@ -154,6 +174,8 @@ class BestResponseOptions:
         if self.n_basins is not None:
             _check_int("n_basins", self.n_basins, 1)
         _check_int("n_fixed_point", self.n_fixed_point, 1)
+        if self.n_refined is not None:
+            _check_int("n_refined", self.n_refined, 1)
 
     def replace(self, **changes: Any) -> BestResponseOptions:
         """A copy with some fields changed (validated again)."""
@@ -452,7 +474,8 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
         if n_basins is None:
             n_basins = max(MIN_BASINS, BASINS_PER_VERTEX * M)
         found = costate_search(game, x0, Y, w, bank=bank, n_basins=n_basins,
-                               n_iter=opts.n_fixed_point, directions=[*grads, *Y])
+                               n_iter=opts.n_fixed_point, directions=[*grads, *Y],
+                               n_refined=_refined(game, opts.n_refined, n_basins))
         cands.extend((t_s, u_s) for _, t_s, u_s, _ in found)
     vals: list[float] = []
     raw = []

@@ -26,6 +26,13 @@ The search has two stages.
    sweep until the final state stops moving, a visited state recurs, or the
    iteration limit; the best exact value seen is kept. Basins that reach a state
    another basin visited are stopped early (they would follow the same path).
+   When there are more starts than ``n_refined`` (the default for ``alpha <= 1``),
+   all of them first iterate the same map on a batched uniform step grid
+   (:class:`StepGrid`: switches on the grid, every control exact and admissible, one
+   batched sweep per iteration for all starts), and only the best ``n_refined``
+   distinct grid fixed points go on to the exact sweep. On 20- and 30-region rings
+   and 4x4/5x5 grids this made the search 5-10x cheaper with the same maxima
+   (docs/ground_truth.md, "Best response").
 
 Every value returned is the exact payoff of an admissible control, so the search
 is a lower bound on the supremum; it finds the global maximum when one of its
@@ -39,11 +46,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._pwc import expm_batch
+from .._pwc import compress, expm_batch
 from ..game import SwarmGame
 from ._sweep import extremal_control, final_state
 
-__all__ = ["DirectionBank", "costate_search", "direction_bank"]
+__all__ = ["DirectionBank", "StepGrid", "costate_search", "direction_bank", "step_grid"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,51 +120,136 @@ def direction_bank(game: SwarmGame, size: int = 0, seed: int = 0) -> DirectionBa
 #: Steps of the bank's batched sweep (at least; more where the rates need them).
 BANK_STEPS = 32
 
+#: Steps of the batched fixed-point stage (at least; more where the rates need them).
+GRID_STEPS = 64
+
+#: Memory cap of the step flows a :class:`StepGrid` keeps between calls (bytes, per grid;
+#: emptied at the start of a sweep when reached: a recomputed flow is identical).
+GRID_BYTES = 64 * 2 ** 20
+
+
+class StepGrid:
+    """Batched step-wise bang-bang sweeps of many terminal costates at once.
+
+    Backward from ``lam(T) = c``, each of ``n`` uniform steps of length ``delta`` takes
+    the bang-bang pattern of the costate at its end (``u_e = u_max`` where ``lam_t >
+    lam_s``) and its exact flow ``expm(delta A(u))``, computed once per pattern met
+    (one batch per step) and kept for later sweeps. Each row's control is bang-bang
+    with switches on the grid: an exact admissible control with an exact flow, so its
+    final state is reachable and its payoff an exact lower bound.
+    """
+
+    def __init__(self, game: SwarmGame, n: int):
+        g = game.graph
+        self.game = game
+        self.n = int(n)
+        self.delta = game.horizon / self.n
+        self.D = g.incidence
+        self.lo, self.hi = g.u_min_array, g.u_max_array
+        self.active = self.hi > self.lo
+        M = game.n_vertices
+        self._index: dict[int | bytes, int] = {}
+        self._bits = np.int64(1) << np.arange(min(g.n_edges, 62), dtype=np.int64)
+        self.Qs = np.empty((16, M, M))
+        self.patterns = np.empty((16, g.n_edges), dtype=bool)
+        self.n_q = 0
+
+    def _lookup(self, pat: np.ndarray) -> np.ndarray:
+        """Indices into :attr:`Qs` of the rows' patterns (N, E), computing new flows."""
+        E = pat.shape[1]
+        if E <= 62:  # one integer per pattern
+            keys = (pat.astype(np.int64) @ self._bits).tolist()
+        else:
+            keys = [row.tobytes() for row in np.packbits(pat, axis=1)]
+        index = self._index
+        first: dict = {}
+        for i, k in enumerate(keys):
+            if k not in index and k not in first:
+                first[k] = i
+        if first:
+            rows = np.fromiter(first.values(), dtype=np.intp, count=len(first))
+            n_q, n_new = self.n_q, rows.shape[0]
+            if n_q + n_new > self.Qs.shape[0]:
+                grown = np.empty((max(2 * self.Qs.shape[0], n_q + n_new), *self.Qs.shape[1:]))
+                grown[:n_q] = self.Qs[:n_q]
+                self.Qs = grown
+                grown_p = np.empty((self.Qs.shape[0], E), dtype=bool)
+                grown_p[:n_q] = self.patterns[:n_q]
+                self.patterns = grown_p
+            self.patterns[n_q:n_q + n_new] = pat[rows]
+            g = self.game.graph
+            self.Qs[n_q:n_q + n_new] = expm_batch(
+                g.generator(np.where(pat[rows], self.hi, self.lo)) * self.delta)
+            for i, k in enumerate(first):
+                index[k] = n_q + i
+            self.n_q = n_q + n_new
+        return np.array([index[k] for k in keys], dtype=np.intp)
+
+    def sweep(self, C: np.ndarray) -> list[np.ndarray]:
+        """The step flows' indices of each row of ``C`` (N, M), backward: ``steps[0]`` is
+        the last step ``[T - delta, T]``."""
+        if self.Qs.nbytes > GRID_BYTES:
+            self._index.clear()
+            self.Qs = np.empty((16, *self.Qs.shape[1:]))
+            self.patterns = np.empty((16, self.patterns.shape[1]), dtype=bool)
+            self.n_q = 0
+        lam = np.array(C, dtype=float)
+        steps = []
+        for _ in range(self.n):
+            idx = self._lookup(((lam @ self.D) > 0) & self.active)
+            steps.append(idx)
+            lam = np.matmul(lam[:, None, :], self.Qs[idx])[:, 0, :]  # lam_k = Q^T lam_{k+1}
+        return steps
+
+    def flows(self, steps: list[np.ndarray]) -> np.ndarray:
+        """The rows' flows ``Phi`` (N, M, M) over the horizon."""
+        M = self.Qs.shape[-1]
+        F = np.broadcast_to(np.eye(M), (steps[0].shape[0], M, M)).copy()
+        for idx in reversed(steps):  # forward in time: the last backward step is the first
+            F = self.Qs[idx] @ F
+        return F
+
+    def final_states(self, steps: list[np.ndarray], x0: np.ndarray) -> np.ndarray:
+        """The rows' final states (N, M) from the initial density ``x0``."""
+        X = np.broadcast_to(np.asarray(x0, dtype=float), (steps[0].shape[0], x0.shape[0]))
+        for idx in reversed(steps):
+            X = np.matmul(self.Qs[idx], X[:, :, None])[:, :, 0]
+        return X
+
+    def control(self, steps: list[np.ndarray], row: int) -> tuple[np.ndarray, np.ndarray]:
+        """Row ``row``'s control as ``(times (K+1,), u (K, E))``, arcs merged."""
+        pats = [self.patterns[int(idx[row])] for idx in reversed(steps)]
+        times = np.linspace(0.0, self.game.horizon, self.n + 1)
+        return compress(times, np.where(np.array(pats), self.hi, self.lo))
+
+
+def _grid_steps(game: SwarmGame, at_least: int) -> int:
+    """Steps of a batched sweep: ``at_least``, more where ``delta |A(u_max)|_1 > 1/2``."""
+    g = game.graph
+    rate = float(np.max(np.abs(g.generator(g.u_max_array)).sum(axis=0)))
+    return max(at_least, int(np.ceil(game.horizon * rate / 0.5)))
+
+
+_GRIDS: dict[tuple[SwarmGame, int], StepGrid] = {}
+
+
+def step_grid(game: SwarmGame, n_steps: int = GRID_STEPS) -> StepGrid:
+    """The game's :class:`StepGrid` of (at least) ``n_steps`` steps (kept per game)."""
+    n = _grid_steps(game, n_steps)
+    key = (game, n)
+    grid = _GRIDS.get(key)
+    if grid is None:
+        if len(_GRIDS) >= 16:
+            _GRIDS.clear()
+        grid = _GRIDS[key] = StepGrid(game, n)
+    return grid
+
 
 def _batched_flows(game: SwarmGame, C: np.ndarray) -> np.ndarray:
-    """Flows ``(N, M, M)`` of the step-wise bang-bang controls of terminal costates ``C`` (N, M).
-
-    Backward from ``lam(T) = c``, each step of length ``delta`` takes the pattern
-    of the costate at its end (``u_e = u_max`` where ``lam_t > lam_s``) and its exact
-    flow ``expm(delta A(u))``; the flows of each pattern are computed once.
-    """
-    g = game.graph
-    T = game.horizon
-    D = g.incidence
-    lo, hi = g.u_min_array, g.u_max_array
-    active = hi > lo
-    rate = float(np.max(np.abs(g.generator(hi)).sum(axis=0)))
-    n = max(BANK_STEPS, int(np.ceil(T * rate / 0.5)))
-    delta = T / n
-    N, M = C.shape
-    cache: dict[bytes, int] = {}
-    Qs = np.empty((max(N, 16), M, M))  # the flows of the patterns met, grown by doubling
-    n_q = 0
-    lam = np.array(C, dtype=float)
-    steps = []
-    for _ in range(n):
-        pat = ((lam @ D) > 0) & active  # (N, E)
-        packed = np.packbits(pat, axis=1)
-        keys = [row.tobytes() for row in packed]
-        new = [k for k in dict.fromkeys(keys) if k not in cache]
-        if new:
-            pats = np.unpackbits(np.frombuffer(b"".join(new), dtype=np.uint8).reshape(
-                len(new), -1), axis=1, count=pat.shape[1]).astype(bool)
-            if n_q + len(new) > Qs.shape[0]:
-                grown = np.empty((max(2 * Qs.shape[0], n_q + len(new)), M, M))
-                grown[:n_q] = Qs[:n_q]
-                Qs = grown
-            Qs[n_q:n_q + len(new)] = expm_batch(g.generator(np.where(pats, hi, lo)) * delta)
-            for i, k in enumerate(new):
-                cache[k] = n_q + i
-            n_q += len(new)
-        idx = np.fromiter((cache[k] for k in keys), dtype=np.intp, count=N)
-        steps.append(idx)
-        lam = np.matmul(lam[:, None, :], Qs[idx])[:, 0, :]  # lam_k = Q^T lam_{k+1}
-    F = np.broadcast_to(np.eye(M), (N, M, M)).copy()
-    for idx in reversed(steps):  # forward in time: the last backward step is the first
-        F = Qs[idx] @ F
-    return F
+    """Flows ``(N, M, M)`` of the step-wise bang-bang controls of terminal costates ``C`` (N, M)
+    on :data:`BANK_STEPS` steps (:class:`StepGrid`; its flows are not kept)."""
+    grid = StepGrid(game, _grid_steps(game, BANK_STEPS))
+    return grid.flows(grid.sweep(C))
 
 
 def _objective(game: SwarmGame, X: np.ndarray, Y: np.ndarray, w: np.ndarray
@@ -171,10 +263,46 @@ def _objective(game: SwarmGame, X: np.ndarray, Y: np.ndarray, w: np.ndarray
     return S @ w, np.einsum("j,njm->nm", w, dS)
 
 
+#: Plain fixed-point iterations of the batched stage (at most; converged rows stop).
+GRID_ITER = 30
+
+
+def _grid_stage(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray,
+                C: np.ndarray, n_iter: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every row of ``C`` iterated by ``c <- grad phi(X(c))`` on the batched step grid.
+
+    Returns each row's best value seen and its final state (the values are exact
+    payoffs of the grid's admissible controls). Rows whose final state stops moving
+    leave the batch.
+    """
+    grid = step_grid(game)
+    N = C.shape[0]
+    best_v = np.full(N, -np.inf)
+    best_x = np.zeros((N, x0.shape[0]))
+    Z = np.full_like(best_x, np.nan)
+    C = np.array(C, dtype=float)
+    live = np.arange(N)
+    for _ in range(max(n_iter, 1)):
+        X = grid.final_states(grid.sweep(C[live]), x0)
+        v, G = _objective(game, X, Y, w)
+        up = v > best_v[live]
+        best_v[live[up]] = v[up]
+        best_x[live[up]] = X[up]
+        moved = ~(np.max(np.abs(X - Z[live]), axis=1) <= 1e-13)
+        Z[live] = X
+        C[live] = G
+        live = live[moved]
+        if not live.size:
+            break
+    return best_v, best_x
+
+
 def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, *,
                    bank: DirectionBank, n_basins: int = 4, n_iter: int = 40,
                    directions: list[np.ndarray] | None = None, same_atol: float = 1e-7,
-                   anderson: int = 3) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray]]:
+                   anderson: int = 3, n_refined: int | None = None,
+                   grid_iter: int = GRID_ITER
+                   ) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray]]:
     """Local maxima of ``phi(X(c))`` found from the bank's best entries by the fixed-point map.
 
     Each path iterates ``z <- G(z) = X(grad phi(z))`` on the final state ``z`` with
@@ -182,6 +310,11 @@ def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray
     ``z`` at which the payoff gradient is taken is extrapolated, every value recorded is
     that of an exact extremal ``X(c)`` (an admissible control). A step whose exact value
     falls below the path's best restarts the acceleration from the best point.
+
+    With ``n_refined`` smaller than the number of starts, every start first goes
+    through the plain map on the batched step grid (:func:`_grid_stage`, at most
+    ``grid_iter`` iterations), and only the ``n_refined`` distinct grid fixed points
+    of largest value start exact paths, from their payoff gradients.
 
     Parameters
     ----------
@@ -197,6 +330,10 @@ def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray
         Exact sweeps per basin.
     directions : list of ndarray, optional
         Extra starting costates, refined first.
+    n_refined : int or None
+        Exact paths after the grid stage (None: no grid stage, every start exactly).
+    grid_iter : int
+        Iterations of the grid stage.
     same_atol : float
         Final states closer than this (max norm) are the same point.
     anderson : int
@@ -219,6 +356,21 @@ def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray
             continue
         picked.append(X[k])
         starts.append(grads[k])  # the first fixed-point step from this entry
+    if n_refined is not None and len(starts) > n_refined:
+        # the batched stage takes every start (the caller's directions and the bank's
+        # basins) to its grid fixed point; the exact sweeps then refine the best
+        # n_refined distinct of them
+        gv, gx = _grid_stage(game, x0, Y, w, np.array(starts), grid_iter)
+        kept: list[np.ndarray] = []
+        exact_starts = []
+        for k in np.argsort(-gv, kind="stable"):
+            if len(kept) >= n_refined:
+                break
+            if any(np.max(np.abs(gx[k] - p)) <= same_atol for p in kept):
+                continue
+            kept.append(gx[k])
+            exact_starts.append(_objective(game, gx[k][None, :], Y, w)[1][0])
+        starts = exact_starts
     M = x0.shape[0]
     seen = np.empty((len(starts) * max(n_iter, 1), M))
     n_seen = 0
