@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
-__all__ = ["available_cores", "limit_threads"]
+__all__ = ["available_cores", "limit_threads", "stop_pool"]
 
 _LIMITS: list[Any] = []
 
@@ -27,3 +27,24 @@ def available_cores() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):
         return max(1, os.cpu_count() or 1)
+
+
+def stop_pool(pool: Any) -> None:
+    """Stop a ``ProcessPoolExecutor`` now (on an interrupt): cancel what is queued and
+    terminate its worker processes, whose running tasks are lost.
+
+    ``shutdown(wait=False)`` alone leaves the running workers, and with them the
+    forkserver, alive after this process exits (measured: 85 minutes, until killed).
+    ``terminate_workers`` exists from Python 3.14; before, the executor's process table.
+    """
+    terminate = getattr(pool, "terminate_workers", None)
+    if terminate is not None:
+        terminate()
+        return
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in procs:
+        proc.join(timeout=5)

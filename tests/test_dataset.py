@@ -96,6 +96,43 @@ def test_sigkill_mid_run_then_rerun_equals_uninterrupted(tmp_path):
     assert not jdir.exists()
 
 
+def test_sigterm_stops_the_worker_pool_and_leaves_a_resumable_file(tmp_path):
+    """SIGTERM stops `dataset --workers 2` as Ctrl-C does: exit code 143, the interrupt's
+    message, no worker or forkserver left alive in its session, and a file that resumes."""
+    out = tmp_path / "term.h5"
+    cmd = [sys.executable, "-m", "swarmocp", "dataset", "--case", "ten-region", "-n", "40",
+           "--seed", "3", "--workers", "2", "--out", str(out), "--no-progress",
+           "--checkpoint-s", "0.2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    jdir = journal_path(out)
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if out.exists() and len(list(jdir.glob("chunk-*.npz"))) >= 1:
+            break
+        time.sleep(0.01)
+    assert proc.poll() is None, "generation finished before it could be stopped"
+    t0 = time.time()
+    os.kill(proc.pid, signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    # promptly: the running workers are terminated, not waited for (a ten-region chunk
+    # runs for tens of seconds)
+    assert time.time() - t0 < 8.0
+    assert proc.returncode == 143, err
+    assert b"rerun the same command to resume" in err
+    deadline = time.time() + 10
+    alive = True
+    while alive and time.time() < deadline:
+        try:
+            os.killpg(proc.pid, 0)  # anyone left in the run's session (workers, forkserver)?
+        except ProcessLookupError:
+            alive = False
+        else:
+            time.sleep(0.1)
+    assert not alive, "processes of the stopped run are still alive"
+    assert 0 < load_dataset(out).done.sum() < 40
+
+
 def test_different_parameters_are_refused_and_nothing_is_lost(tmp_path, capsys):
     out = tmp_path / "d.h5"
     generate_dataset(so.get_case("two-region"), out, n=4, seed=0, workers=1, progress=False)

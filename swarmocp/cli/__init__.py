@@ -12,10 +12,13 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
+from typing import Any
 
-from .common import CLIError
+from .common import CLIError, Terminated
 
 __all__ = ["CLIError", "build_parser", "entry_point", "main"]
 
@@ -47,9 +50,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; return the exit code (0 success, 1 failed run, 2 bad input)."""
+    """Run the CLI; return the exit code (0 success, 1 failed run, 2 bad input, 130 interrupted,
+    143 terminated by SIGTERM)."""
     parser = build_parser()
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         args = parser.parse_args(argv)
         if args.command is None:
@@ -64,6 +74,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, TypeError, OSError) as exc:
         print(f"swarmocp: error: {exc}", file=sys.stderr)
         return 2
+    except Terminated:
+        print("swarmocp: terminated (SIGTERM)", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("swarmocp: interrupted", file=sys.stderr)
         return 130

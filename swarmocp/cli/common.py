@@ -18,9 +18,20 @@ import numpy as np
 from ..cases import CASES, load_game
 from ..game import SwarmGame
 
-__all__ = ["CLIError", "add_game_options", "check_output_dir", "check_output_file",
-           "check_training_outputs", "cleanup_new_dir", "game_from_args", "nonneg_int",
-           "parse_density", "positive_float", "positive_int", "print_json", "require_torch"]
+__all__ = ["CLIError", "Terminated", "add_game_options", "check_output_dir", "check_output_file",
+           "check_training_outputs", "cleanup_new_dir", "game_from_args", "interrupt_code",
+           "nonneg_int", "parse_density", "positive_float", "positive_int", "print_json",
+           "require_torch"]
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised by the CLI's handler where the program is, so that it stops as on
+    Ctrl-C: pools stopped, files closed, the interrupt's message printed (exit code 143)."""
+
+
+def interrupt_code(exc: KeyboardInterrupt) -> int:
+    """The exit code of an interrupt: 143 for SIGTERM, 130 for Ctrl-C."""
+    return 143 if isinstance(exc, Terminated) else 130
 
 
 class CLIError(Exception):

@@ -12,6 +12,7 @@ from .common import (
     add_game_options,
     check_output_file,
     game_from_args,
+    interrupt_code,
     nonneg_float,
     nonneg_int,
     positive_int,
@@ -72,10 +73,10 @@ def run(args: argparse.Namespace) -> int:
             workers=args.workers, scheduler=args.scheduler, overwrite=args.overwrite,
             options=options, grid_intervals=args.grid_intervals, checkpoint_s=args.checkpoint_s,
             progress=None if not args.no_progress else False)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print(f"swarmocp: interrupted; {args.out} holds every finished sample; rerun the same "
               "command to resume", file=sys.stderr)
-        return 130
+        return interrupt_code(exc)
     if args.json:
         print_json(summary)
         return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .common import check_output_dir, positive_int, print_json
+from .common import check_output_dir, interrupt_code, positive_int, print_json
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -46,10 +46,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         index = reproduce(args.out, mode=args.mode, workers=args.workers, only=args.only,
                           cache_dir=args.cache_dir)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print(f"swarmocp: interrupted; finished artifacts in {args.out} are reused by a rerun",
               file=sys.stderr)
-        return 130
+        return interrupt_code(exc)
     if args.json:
         print_json(index)
     else:

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from .._io import atomic_path
-from .._workers import limit_threads
+from .._workers import limit_threads, stop_pool
 from ..game import SwarmGame
 from ..states import SAMPLERS, sample_states
 from .format import (
@@ -346,7 +346,7 @@ def _run_pool(tasks, submit_args, workers: int):
         except BaseException:
             for fut in pending:
                 fut.cancel()
-            pool.shutdown(wait=False, cancel_futures=True)
+            stop_pool(pool)
             raise
 
 
