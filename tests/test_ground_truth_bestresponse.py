@@ -297,6 +297,7 @@ def test_refined_basins_default_depends_on_alpha():
     assert _refined(so.SwarmGame(graph=g, alpha=1.0), None, 12) == REFINED_BASINS
     assert _refined(so.SwarmGame(graph=g, alpha=20.0), None, 12) == 12
     assert _refined(so.SwarmGame(graph=g, alpha=20.0), 5, 12) == 5
+    assert _refined(so.SwarmGame(graph=so.Graph.ring(4), alpha=1.0), None, 8) == 8
     with pytest.raises(ValueError, match="`n_refined` must be an integer >= 1; got 0"):
         so.groundtruth.BestResponseOptions(n_refined=0)
 

@@ -68,6 +68,11 @@ BASINS_PER_VERTEX = 2
 #: Basins refined with the exact sweep after the grid stage (``n_refined=None``, alpha <= 1).
 REFINED_BASINS = 4
 
+#: Fewest vertices for the default grid stage (``n_refined=None``): below, exact sweeps are
+#: cheap (tabulated patterns, few switches) and the grid stage cost more than it saved
+#: (four-region solves 15 % slower; five regions even, six and more faster).
+GRID_STAGE_MIN_M = 5
+
 #: Largest default direction bank (``bank_size = 0``).
 BANK_MAX = 6000
 
@@ -83,7 +88,9 @@ def _refined(game: SwarmGame, n_refined: int | None, n_basins: int) -> int:
     """The basins refined exactly: ``n_refined``, or its default (see the options)."""
     if n_refined is not None:
         return n_refined
-    return REFINED_BASINS if game.alpha <= 1 else n_basins
+    if game.alpha > 1 or game.n_vertices < GRID_STAGE_MIN_M:
+        return n_basins
+    return REFINED_BASINS
 
 
 def _check_int(name: str, value: Any, low: int) -> None:
@@ -139,8 +146,9 @@ class BestResponseOptions:
         ``n_refined`` distinct grid fixed points (with the caller's directions) are
         refined exactly. ``n_refined >= n_basins``: every basin exactly, no grid stage.
         None: :data:`REFINED_BASINS` where ``alpha <= 1`` (the payoff is convex and the
-        plain map ascends), every basin where ``alpha > 1`` (there the grid stage lost up
-        to 8e-5 on ten-region states at ``alpha = 20``: docs/ground_truth.md).
+        plain map ascends) and ``M >= GRID_STAGE_MIN_M`` (5); every basin, no grid stage,
+        where ``alpha > 1`` (there the grid stage lost up to 8e-5 on ten-region states at
+        ``alpha = 20``: docs/ground_truth.md) or on smaller graphs.
     """
 
     n_intervals: int = 24
