@@ -294,10 +294,10 @@ def test_refined_basins_default_depends_on_alpha():
     from swarmocp.groundtruth._bestresponse import REFINED_BASINS, _refined
 
     g = so.Graph.ring(6)
-    assert _refined(so.SwarmGame(graph=g, alpha=1.0), None, 12) == REFINED_BASINS
-    assert _refined(so.SwarmGame(graph=g, alpha=20.0), None, 12) == 12
-    assert _refined(so.SwarmGame(graph=g, alpha=20.0), 5, 12) == 5
-    assert _refined(so.SwarmGame(graph=so.Graph.ring(4), alpha=1.0), None, 8) == 8
+    assert _refined(so.SwarmGame(graph=g, alpha=1.0), None) == REFINED_BASINS
+    assert _refined(so.SwarmGame(graph=g, alpha=20.0), None) is None  # no grid stage
+    assert _refined(so.SwarmGame(graph=g, alpha=20.0), 5) == 5
+    assert _refined(so.SwarmGame(graph=so.Graph.ring(4), alpha=1.0), None) is None
     with pytest.raises(ValueError, match="`n_refined` must be an integer >= 1; got 0"):
         so.groundtruth.BestResponseOptions(n_refined=0)
 

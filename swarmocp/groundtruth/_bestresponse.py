@@ -84,12 +84,13 @@ _GL_NODES = np.array([0.5 - np.sqrt(0.15), 0.5, 0.5 + np.sqrt(0.15)])
 _GL_WEIGHTS = np.array([5.0, 8.0, 5.0]) / 18.0
 
 
-def _refined(game: SwarmGame, n_refined: int | None, n_basins: int) -> int:
-    """The basins refined exactly: ``n_refined``, or its default (see the options)."""
+def _refined(game: SwarmGame, n_refined: int | None) -> int | None:
+    """The basins refined exactly after the grid stage: ``n_refined``, or its default (see
+    the options); None: no grid stage, every start refined exactly."""
     if n_refined is not None:
         return n_refined
     if game.alpha > 1 or game.n_vertices < GRID_STAGE_MIN_M:
-        return n_basins
+        return None
     return REFINED_BASINS
 
 
@@ -140,11 +141,11 @@ class BestResponseOptions:
     n_fixed_point : int, default 40
         Iterations of the fixed-point map per basin with the exact sweep.
     n_refined : int or None, default None
-        Basins refined with the exact sweep when there are more: all ``n_basins``
-        first go through the same map on a batched uniform step grid (switches on the
-        grid, :class:`~swarmocp.groundtruth._costate.StepGrid`), and the best
-        ``n_refined`` distinct grid fixed points (with the caller's directions) are
-        refined exactly. ``n_refined >= n_basins``: every basin exactly, no grid stage.
+        Starts refined with the exact sweep after a grid stage: all starts (the
+        ``n_basins`` bank entries and the caller's directions) first go through the
+        same map on a batched uniform step grid (switches on the grid,
+        :class:`~swarmocp.groundtruth._costate.StepGrid`), and only the best
+        ``n_refined`` distinct grid fixed points are refined exactly.
         None: :data:`REFINED_BASINS` where ``alpha <= 1`` (the payoff is convex and the
         plain map ascends) and ``M >= GRID_STAGE_MIN_M`` (5); every basin, no grid stage,
         where ``alpha > 1`` (there the grid stage lost up to 8e-5 on ten-region states at
@@ -483,7 +484,7 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
             n_basins = max(MIN_BASINS, BASINS_PER_VERTEX * M)
         found = costate_search(game, x0, Y, w, bank=bank, n_basins=n_basins,
                                n_iter=opts.n_fixed_point, directions=[*grads, *Y],
-                               n_refined=_refined(game, opts.n_refined, n_basins))
+                               n_refined=_refined(game, opts.n_refined))
         cands.extend((t_s, u_s) for _, t_s, u_s, _ in found)
     vals: list[float] = []
     raw = []
