@@ -290,6 +290,36 @@ def test_grid_stage_reaches_the_exact_search_maximum(graph):
             assert abs(response_objective(game, xs, Y, w)[0] - v) <= 1e-12
 
 
+# ring20, dataset seed 2027 (Dirichlet), sample 13, player 1: its initial density, the
+# opponent's final density of the equilibrium certified with 2 M basins, and the payoff of
+# the independent audit's best deviation (audit_best_response, starts=2), which gains
+# 5.47e-6 over the certified pair (benchmarks/results/audit_ring20_n50_gridstage_2026-12-16.json)
+_RING20_AUDIT13 = (
+    [0.08398676115294149, 0.11687575861020724, 0.03311369944367453, 0.043296348755084396,
+     0.011906264383118637, 0.019429969823617808, 0.027775557191765134, 0.015939019232820272,
+     0.05586977032430419, 0.017659025682471845, 0.12738517234215369, 0.0029981917571324022,
+     0.02306770433365009, 0.024531645695036096, 0.016853446420487892, 0.016393543291702752,
+     0.004187247583365837, 0.05909056884010118, 0.15011220916959955, 0.14952809596676483],
+    [0.14612986049509502, 0.002192040652463329, 0.01670345921937847, 0.012643567404045937,
+     0.021664236376907637, 0.2765785644527028, 0.001404657474729037, 0.0033628008547730943,
+     0.005459607774512018, 0.17114662275913414, 0.0004688767526107619, 0.0015021195307171708,
+     0.0023368149339790035, 0.24437194453568264, 6.727851705673901e-06, 0.0003330017410336145,
+     0.00501136303378906, 0.08021314076471178, 0.003094168904701891, 0.00537642448732705],
+    0.01903266927341845,
+)
+
+
+def test_default_basins_reach_the_ring20_audit_deviation():
+    """4 M basins (the grid-stage default) reach the audit's deviation; 2 M did not."""
+    x_own, y, audit_payoff = _RING20_AUDIT13
+    game = so.SwarmGame(graph=so.Graph.ring(20), horizon=2.5, alpha=1.0, name="ring20")
+    x_own, y = np.array(x_own), np.array(y)
+    br = best_response(game, 1, x_own, y)
+    assert br.payoff >= audit_payoff - 1e-9
+    old = best_response(game, 1, x_own, y, n_basins=40)
+    assert old.payoff < audit_payoff - 1e-6  # the miss this guards against
+
+
 def test_refined_basins_default_depends_on_alpha():
     from swarmocp.groundtruth._bestresponse import REFINED_BASINS, _refined
 

@@ -65,6 +65,12 @@ MIN_BASINS = 4
 #: Fixed-point basins per vertex of the default global search: ``max(MIN_BASINS, 2 M)``.
 BASINS_PER_VERTEX = 2
 
+#: Fixed-point basins per vertex where the grid stage runs (``n_basins=None``): ``4 M``. The
+#: independent audit of 50 ring20 states found deviations 0.9e-6 .. 5.5e-6 above the
+#: searched gap on 3 of them that 2 M basins missed, with or without the grid stage, and
+#: 4 M found all three (docs/certificates.md §6); the grid stage makes them affordable.
+GRID_BASINS_PER_VERTEX = 4
+
 #: Basins refined with the exact sweep after the grid stage (``n_refined=None``, alpha <= 1).
 REFINED_BASINS = 4
 
@@ -134,9 +140,11 @@ class BestResponseOptions:
         Bank directions per squared vertex count when ``bank_size`` is 0.
     n_basins : int or None, default None
         Distinct best bank entries refined by the fixed-point map; None:
-        ``max(MIN_BASINS, BASINS_PER_VERTEX * M)`` (4 and 2). On 20-region rings
+        ``max(MIN_BASINS, BASINS_PER_VERTEX * M)`` (4 and 2), and ``4 M``
+        (:data:`GRID_BASINS_PER_VERTEX`) where the grid stage runs. On 20-region rings
         four basins missed the global maximum (it lay in the 8th, 8th and 31st
-        distinct screening maxima of three states, docs/certificates.md §6), so the
+        distinct screening maxima of three states, docs/certificates.md §6), and
+        ``2 M`` missed deviations of up to 5.5e-6 on 3 of 50 audited states, so the
         default grows with the graph.
     n_fixed_point : int, default 40
         Iterations of the fixed-point map per basin with the exact sweep.
@@ -479,12 +487,14 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
         size = opts.bank_size or min(opts.bank_per_vertex_squared * M * M, BANK_MAX,
                                      int(BANK_FLOP_BUDGET / M ** 3))
         bank = direction_bank(game, size, seed)
+        refined = _refined(game, opts.n_refined)
         n_basins = opts.n_basins
         if n_basins is None:
-            n_basins = max(MIN_BASINS, BASINS_PER_VERTEX * M)
+            per = BASINS_PER_VERTEX if refined is None else GRID_BASINS_PER_VERTEX
+            n_basins = max(MIN_BASINS, per * M)
         found = costate_search(game, x0, Y, w, bank=bank, n_basins=n_basins,
                                n_iter=opts.n_fixed_point, directions=[*grads, *Y],
-                               n_refined=_refined(game, opts.n_refined))
+                               n_refined=refined)
         cands.extend((t_s, u_s) for _, t_s, u_s, _ in found)
     vals: list[float] = []
     raw = []
