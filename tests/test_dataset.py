@@ -71,6 +71,19 @@ def test_one_and_two_workers_and_dask_give_identical_datasets(tmp_path):
     assert da.n == 10 and da.done.all()
 
 
+def _start_until_first_chunk(cmd: list[str], out, **popen) -> subprocess.Popen:
+    """Start a `dataset` command and return once its journal holds a finished chunk (or it
+    ended, or 120 s passed)."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, **popen)
+    jdir = journal_path(out)
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if out.exists() and len(list(jdir.glob("chunk-*.npz"))) >= 1:
+            break
+        time.sleep(0.01)
+    return proc
+
+
 def test_sigkill_mid_run_then_rerun_equals_uninterrupted(tmp_path):
     ref = tmp_path / "ref.h5"
     generate_dataset(so.get_case("four-region"), ref, n=30, seed=5, workers=1, progress=False)
@@ -78,13 +91,8 @@ def test_sigkill_mid_run_then_rerun_equals_uninterrupted(tmp_path):
     cmd = [sys.executable, "-m", "swarmocp", "dataset", "--case", "four-region", "-n", "30",
            "--seed", "5", "--workers", "1", "--out", str(out), "--no-progress",
            "--checkpoint-s", "0.2"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = _start_until_first_chunk(cmd, out)
     jdir = journal_path(out)
-    deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None:
-        if out.exists() and len(list(jdir.glob("chunk-*.npz"))) >= 1:
-            break
-        time.sleep(0.01)
     assert proc.poll() is None, "generation finished before it could be killed"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
@@ -97,20 +105,14 @@ def test_sigkill_mid_run_then_rerun_equals_uninterrupted(tmp_path):
 
 
 def test_sigterm_stops_the_worker_pool_and_leaves_a_resumable_file(tmp_path):
-    """SIGTERM stops `dataset --workers 2` as Ctrl-C does: exit code 143, the interrupt's
-    message, no worker or forkserver left alive in its session, and a file that resumes."""
+    """SIGTERM stops `dataset --workers 2` as Ctrl-C does: promptly, exit code 143, the
+    interrupt's message, no worker or forkserver left alive in its session, and a readable
+    partial file (resuming one is the SIGKILL test's)."""
     out = tmp_path / "term.h5"
     cmd = [sys.executable, "-m", "swarmocp", "dataset", "--case", "ten-region", "-n", "40",
            "--seed", "3", "--workers", "2", "--out", str(out), "--no-progress",
            "--checkpoint-s", "0.2"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            start_new_session=True)
-    jdir = journal_path(out)
-    deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None:
-        if out.exists() and len(list(jdir.glob("chunk-*.npz"))) >= 1:
-            break
-        time.sleep(0.01)
+    proc = _start_until_first_chunk(cmd, out, start_new_session=True)
     assert proc.poll() is None, "generation finished before it could be stopped"
     t0 = time.time()
     os.kill(proc.pid, signal.SIGTERM)

@@ -26,7 +26,8 @@ The search has two stages.
    sweep until the final state stops moving, a visited state recurs, or the
    iteration limit; the best exact value seen is kept. Basins that reach a state
    another basin visited are stopped early (they would follow the same path).
-   When there are more starts than ``n_refined`` (the default for ``alpha <= 1``),
+   When there are more starts than ``n_refined`` (by default where ``alpha <= 1`` and
+   ``M >= 5``, see ``BestResponseOptions.n_refined``),
    all of them first iterate the same map on a batched uniform step grid
    (:class:`StepGrid`: switches on the grid, every control exact and admissible, one
    batched sweep per iteration for all starts), and only the best ``n_refined``
