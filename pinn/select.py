@@ -233,6 +233,8 @@ def _train_parallel(game: Any, config: PINNConfig, seeds: Sequence[int],
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
 
+    from swarmocp._workers import stop_pool
+
     todo, out = [], {}
     tmpdir = None
     for s in seeds:
@@ -255,8 +257,12 @@ def _train_parallel(game: Any, config: PINNConfig, seeds: Sequence[int],
         futs = {s: (pool.submit(_train_one, game.to_toml(), cfg.to_json(), data_cpu, ckpt,
                                 res_ckpt, done), done, tmp)
                 for s, cfg, ckpt, done, tmp, res_ckpt in todo}
-        for s, (fut, done, tmp) in futs.items():
-            out[s] = (done, float(fut.result()), tmp)
+        try:
+            for s, (fut, done, tmp) in futs.items():
+                out[s] = (done, float(fut.result()), tmp)
+        except BaseException:  # an interrupt (SIGTERM too) stops the trainings, not waits
+            stop_pool(pool)
+            raise
     return out
 
 

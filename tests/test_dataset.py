@@ -135,6 +135,43 @@ def test_sigterm_stops_the_worker_pool_and_leaves_a_resumable_file(tmp_path):
     assert 0 < load_dataset(out).done.sum() < 40
 
 
+def test_an_interrupt_between_chunks_stops_the_pool_before_generation_returns(tmp_path,
+                                                                             monkeypatch):
+    """An interrupt raised in the writer's loop body (here: at the first journal write, where
+    the SIGTERM of CI landed), not at the runner's wait, still stops the workers before
+    :func:`generate_dataset` re-raises it; before the fix the suspended runner kept the pool
+    alive and the interpreter's exit waited for the running chunks."""
+    import swarmocp.dataset.generate as gen
+
+    stopped: list[list] = []
+    real_stop = gen.stop_pool
+
+    def recording_stop(pool):
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        real_stop(pool)
+        stopped.append(procs)
+
+    def interrupted_write(jdir, records):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(gen, "stop_pool", recording_stop)
+    monkeypatch.setattr(gen, "_journal_write", interrupted_write)
+    try:
+        generate_dataset(so.get_case("four-region"), tmp_path / "i.h5", n=8, seed=5, workers=2,
+                         progress=False)
+    except KeyboardInterrupt:
+        # counted while the exception, and with it the runner, is still alive
+        stopped_when_raised = len(stopped)
+    else:
+        pytest.fail("the interrupt was swallowed")
+    assert stopped_when_raised == 1, "the pool was still running when generation re-raised"
+    for proc in stopped[0]:
+        proc.join(timeout=10)
+        assert not proc.is_alive()
+    # interrupted before its first chunk reached the journal: no file is left behind
+    assert not (tmp_path / "i.h5").exists()
+
+
 def test_different_parameters_are_refused_and_nothing_is_lost(tmp_path, capsys):
     out = tmp_path / "d.h5"
     generate_dataset(so.get_case("two-region"), out, n=4, seed=0, workers=1, progress=False)

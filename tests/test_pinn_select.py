@@ -77,3 +77,29 @@ def test_cli_seeds_and_validation(validation, tmp_path, capsys) -> None:
     assert main([*base, "--seeds", "3,4", "--seed", "1", "--validation", str(validation)]) == 2
     assert main([*base, "--seeds", "a,b", "--validation", str(validation)]) == 2
     assert main([*base, "--validation", str(validation)]) == 2  # without --seeds
+
+
+def test_an_interrupt_stops_parallel_seed_trainings_instead_of_waiting(validation, tmp_path):
+    """An interrupt of `train_best_of(..., workers=2)` (SIGTERM lands in the main process only)
+    terminates the training workers: it re-raises within seconds, not when the trainings end."""
+    import signal
+    import time
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    game = so.get_case("two-region")
+    cfg = PINNConfig(**{**TINY, "steps": 20_000, "log_every": 1000, "checkpoint_every": 1000})
+    old = signal.signal(signal.SIGALRM, interrupt)
+    t0 = time.time()
+    signal.setitimer(signal.ITIMER_REAL, 12.0)  # the spawned workers are training by then
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            train_best_of(game, cfg, [0, 1], validation=validation, checkpoint=tmp_path / "s",
+                          workers=2, progress=False)
+        waited = time.time() - t0
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    assert waited < 12.0 + 8.0, f"waited {waited:.0f} s for the trainings to end"
+    assert not (tmp_path / "s.seed0.pt").exists()  # no finished model is claimed

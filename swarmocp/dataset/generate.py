@@ -587,6 +587,11 @@ def _generate_locked(game, out, meta, store, jdir, x1, x2, grid, *, n, workers, 
         if solved or from_journal or extended_from or not existed or overwrite:
             checkpoint()
     except BaseException:
+        # Stop the workers first, wherever the interrupt landed: raised here, in this loop's
+        # body (not at the runner's ``yield``), it would leave the suspended runner, and with
+        # it the pool, alive until the runner is collected; the interpreter's exit then waits
+        # for the running chunks (measured in CI: 19 s after a SIGTERM).
+        runner.close()
         try:
             if solved or from_journal:
                 checkpoint()  # keep what finished; the journal covers a failure here
