@@ -141,33 +141,44 @@ class Recipe:
 def default_recipe(game: Any) -> Recipe:
     """The default recipe for ``game``: every size a function of its vertex count ``M``.
 
-    * network: 64 x 3 for ``M = 2``, else width 128 and depth 4 (``M <= 4``) or 5;
-    * Adam steps: ``1000 round(120 / M)``, clamped to [12k, 30k] (the per-step
-      cost grows about linearly with ``M``; 30k is where four regions stopped
-      improving, 12k met the ten-region target);
-    * training trajectories: none for ``M = 2`` (the HJI loss alone is exact
-      there), else ``8000 (4 / M)^4`` rounded to 100 and clamped to [200, 8000]
-      (through the measured 8000 at four and 200 at ten regions), with the
-      value, costate (weight 1) and switching-function (weight 100) terms;
+    Two regimes, each calibrated by measurements (docs/pinn.md, "The default recipe"):
+
+    * ``M <= 4`` (the paper's cases, held to 0.005): network 64 x 3 for ``M = 2``,
+      else 128 x 4; Adam steps ``1000 round(120 / M)`` clamped to [12k, 30k] (30k
+      is where four regions stopped improving); no training trajectories for
+      ``M = 2`` (the HJI loss alone is exact there), else 8000; a 500-iteration
+      L-BFGS polish on 8192 points for ``M >= 3``;
+    * ``M >= 5`` (held to 0.01): network 128 x 5; 12k Adam steps (a step costs
+      about the same from five to ten regions, 40-46 ms on one thread); training
+      trajectories ``200 (10 / M)^1.6`` rounded to 100, at least 200 (through the
+      measured 600 at five and 200 at ten regions); no L-BFGS polish;
     * for ``M > 2`` the quick preset's sampling (batch 512, boundary-biased and
-      on-policy points), and up to ``M = 4`` a 500-iteration L-BFGS polish on
-      8192 points (measured there; its cost grows with ``M``);
+      on-policy points) with the value, costate (weight 1) and switching-function
+      (weight 100) terms of the trajectories;
     * two seeds, 500 validation states to choose between them, 1000 held-out states.
     """
     m = int(game.n_vertices)
-    steps = min(30_000, max(12_000, 1000 * round(120 / m)))
-    if m <= 2:
-        cfg = PINNConfig(width=64, depth=3, steps=steps)
-        n_train = 0
+    if m <= 4:
+        steps = min(30_000, max(12_000, 1000 * round(120 / m)))
+        n_train = 0 if m <= 2 else 8000
+        width, depth, lbfgs = (64, 3, 0) if m <= 2 else (128, 4, 500)
+        rule_steps = f"1000*round(120/M) in [12k, 30k] = {steps}"
+        rule_train = "0 (M = 2)" if m <= 2 else "8000 (M = 3, 4)"
     else:
-        n_train = min(8000, max(200, 100 * round(80 * (4 / m) ** 4)))
-        cfg = PINNConfig(width=128, depth=4 if m <= 4 else 5, steps=steps, batch_size=512,
+        steps = 12_000
+        n_train = max(200, 100 * round(2 * (10 / m) ** 1.6))
+        width, depth, lbfgs = 128, 5, 0
+        rule_steps = "12k (M >= 5)"
+        rule_train = f"200*(10/M)^1.6, at least 200 = {n_train}"
+    if m <= 2:
+        cfg = PINNConfig(width=width, depth=depth, steps=steps)
+    else:
+        cfg = PINNConfig(width=width, depth=depth, steps=steps, batch_size=512,
                          boundary_fraction=0.3, rollout_every=100, rollout_fraction=0.4,
                          costate_weight=1.0, switching_weight=100.0,
-                         lbfgs_steps=500 if m <= 4 else 0, lbfgs_batch=8192)
+                         lbfgs_steps=lbfgs, lbfgs_batch=8192)
     rule = (f"M = {m} regions, {game.n_edges} edges: {cfg.width}x{cfg.depth}, "
-            f"steps 1000*round(120/M) in [12k, 30k] = {steps}, training trajectories "
-            + ("0 (M = 2)" if m <= 2 else f"8000*(4/M)^4 in [200, 8000] = {n_train}"))
+            f"steps {rule_steps}, training trajectories {rule_train}")
     return Recipe(config=cfg, n_train=n_train, n_validation=500, n_test=1000, rule=rule)
 
 

@@ -31,8 +31,10 @@ def test_rule_sizes_follow_the_graph():
                                                                                8000)
     assert r4.config.switching_weight == 100 and r4.config.lbfgs_steps == 500
     assert (r10.config.depth, r10.config.steps, r10.n_train) == (5, 12_000, 200)
-    line = default_recipe(so.SwarmGame.from_toml("examples/line-5.toml"))
-    assert (line.config.steps, line.n_train) == (24_000, 3300)
+    line, star, grid = (default_recipe(so.SwarmGame.from_toml(f"examples/{g}.toml"))
+                        for g in ("line-5", "star-7", "grid-3x3"))
+    assert (line.config.steps, line.n_train, line.config.lbfgs_steps) == (12_000, 600, 0)
+    assert (star.n_train, grid.n_train) == (400, 200)
     for r in (r2, r4, r10, line):
         assert r.n_test >= 1000 and r.seeds == (0, 1)
         # the three blocks of the pool are disjoint and cover it
