@@ -63,6 +63,7 @@ class CaseBudget:
     temperature_from: str | None = None  # key of a hot variant whose PINN joins Fig. 7
     temperature_alpha: float | None = 20.0  # hot open-loop solves in Fig. 7 (None: skip)
     report: bool = True
+    dt: float = 0.005  # the report's simulator step (validate's default)
 
     def describe(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -129,7 +130,12 @@ def _paper() -> list[CaseBudget]:
 
 
 def _smoke() -> list[CaseBudget]:
-    """Tiny budgets for the test suite: exercises every step; the numbers mean nothing."""
+    """Tiny budgets for the test suite: exercises every step; the numbers mean nothing.
+
+    The reports simulate with a 4x coarser step (0.02; the exploitability search's
+    step, 0.025 by default, may not be finer): their feedback rollouts, one policy
+    call per step, were most of the smoke run's time (250 of 811 s of the suite).
+    """
     tiny = {"steps": 30, "lbfgs_steps": 0}
     q = {"episodes": 2}
 
@@ -140,7 +146,7 @@ def _smoke() -> list[CaseBudget]:
                                      "config": {"steps": steps, "lbfgs_steps": 0}},
                 "pinn_recipe": "default", "n_states": n}
 
-    return [
+    cases = [
         CaseBudget(key="two-region", case="two-region", **rec(4),
                    nashq=True, nashq_overrides=q, n_gap=2, n_guided=1, n_exploitability=1),
         CaseBudget(key="four-region-alpha20", case="four-region", alpha=20.0, n_states=2,
@@ -153,6 +159,7 @@ def _smoke() -> list[CaseBudget]:
         CaseBudget(key="ten-region", case="ten-region", temperature_alpha=None,
                    **rec(2, steps=10), n_gap=1, n_guided=0),
     ]
+    return [dataclasses.replace(c, dt=0.02) for c in cases]
 
 
 BUDGETS = {"quick": _quick, "recipe": _recipe, "paper": _paper, "smoke": _smoke}
@@ -347,7 +354,8 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
 
                 _log(f"{b.key}: validation report")
                 ts = time.perf_counter()
-                metrics = validate(data, methods, report_dir, n_states=n_report, n_gap=b.n_gap,
+                metrics = validate(data, methods, report_dir, dt=b.dt, n_states=n_report,
+                                   n_gap=b.n_gap,
                                    n_guided=b.n_guided, n_exploitability=b.n_exploitability,
                                    temperature_methods=temp,
                                    temperature_alpha=b.temperature_alpha,
