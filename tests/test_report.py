@@ -15,6 +15,8 @@ import swarmocp as so
 from swarmocp.cli import main
 from swarmocp.dataset import generate_dataset
 
+# the report's structure does not depend on the simulator step: 4x coarser than the default
+FAST = ("--dt", "0.02")
 SECTIONS = ("Table I", "Fig. 2", "Figs. 4-5", "Figs. 6 and 8", "Policy-guided BVP study",
             "Temperature study (Fig. 7)", "Open-loop vs feedback")
 
@@ -61,7 +63,7 @@ def test_report_has_every_section_and_valid_html(tiny):
     d, data, model_path = tiny
     out = d / "out"
     assert main(["validate", "--data", str(data), "--pinn", str(model_path), "--open-loop",
-                 "--out", str(out), "--n-gap", "3", "--n-guided", "2"]) == 0
+                 "--out", str(out), "--n-gap", "3", "--n-guided", "2", *FAST]) == 0
     md = (out / "report.md").read_text()
     page = (out / "report.html").read_text()
     for s in SECTIONS:
@@ -80,7 +82,7 @@ def test_metrics_json_matches_markdown_table(tiny):
     d, data, model_path = tiny
     out = d / "out2"
     assert main(["validate", "--data", str(data), "--pinn", str(model_path), "--out", str(out),
-                 "--n-gap", "2", "--n-guided", "1"]) == 0
+                 "--n-gap", "2", "--n-guided", "1", *FAST]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["case"] == "two-region"
     assert m["ground_truth"]["n"] == 6 and m["ground_truth"]["certified"] == 6
@@ -134,7 +136,7 @@ def test_exploitability_end_to_end(tiny, capsys):
     d, data, model_path = tiny
     out = d / "out_exploit"
     assert main(["validate", "--data", str(data), "--pinn", str(model_path), "--out", str(out),
-                 "--n-gap", "2", "--n-guided", "0", "--exploitability", "2"]) == 0
+                 "--n-gap", "2", "--n-guided", "0", "--exploitability", "2", *FAST]) == 0
     assert "exploitability P1 mean" in capsys.readouterr().out
     m = json.loads((out / "metrics.json").read_text())
     r = m["methods"]["PINN"]
