@@ -149,8 +149,8 @@ def default_recipe(game: Any) -> Recipe:
       ``M = 2`` (the HJI loss alone is exact there), else 8000; a 500-iteration
       L-BFGS polish on 8192 points for ``M >= 3``;
     * ``M >= 5`` (held to 0.01): network 128 x 5; 12k Adam steps (a step costs
-      about the same on five, seven and nine regions, 38-46 ms on one thread
-      without data); training
+      about the same on five, seven and nine regions, 33-35 ms on one thread
+      without data, benchmarks/bench_pinn_step.py); training
       trajectories ``200 (10 / M)^1.6`` rounded to 100, at least 200 (through the
       measured 600 at five and 200 at ten regions); no L-BFGS polish;
     * for ``M > 2`` the quick preset's sampling (batch 512, boundary-biased and

@@ -89,7 +89,7 @@ def test_an_interrupt_stops_parallel_seed_trainings_instead_of_waiting(validatio
         raise KeyboardInterrupt
 
     game = so.get_case("two-region")
-    cfg = PINNConfig(**{**TINY, "steps": 20_000, "log_every": 1000, "checkpoint_every": 1000})
+    cfg = PINNConfig(**{**TINY, "steps": 60_000, "log_every": 1000, "checkpoint_every": 1000})
     old = signal.signal(signal.SIGALRM, interrupt)
     t0 = time.time()
     signal.setitimer(signal.ITIMER_REAL, 12.0)  # the spawned workers are training by then
