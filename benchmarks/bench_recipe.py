@@ -3,6 +3,7 @@
     python benchmarks/bench_recipe.py --game examples/line-5.toml
     python benchmarks/bench_recipe.py --case four-region [--alpha 0.5] [--name four]
     python benchmarks/bench_recipe.py --game G.toml --n-train 300 --steps 5000   # reduced
+    python benchmarks/bench_recipe.py --game G.toml --save-model m.pt            # keep the model
 
 Writes ``benchmarks/results/recipe_<name>_<date>.json`` (or ``--out``): the
 recipe (``pinn.default_recipe``, with any reduction given here, which makes it
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -45,10 +47,18 @@ def main(argv: list[str] | None = None) -> int:
                    "instead of the cache: its finished samples of each block count")
     p.add_argument("--out", help="result JSON (default: benchmarks/results/"
                    "recipe_<name>_<date>.json)")
+    p.add_argument("--save-model", metavar="PATH", help="also save the kept model (for "
+                   "benchmarks/pinn_diagnostics.py)")
     args = p.parse_args(argv)
 
     import swarmocp as so
     from pinn import default_recipe, train_recipe
+    from swarmocp.cli.common import Terminated
+
+    def terminate(signum: int, frame: object) -> None:  # stop as on Ctrl-C: pools stopped
+        raise Terminated()
+
+    signal.signal(signal.SIGTERM, terminate)
 
     if args.game:
         game = so.SwarmGame.from_toml(args.game)
@@ -65,8 +75,14 @@ def main(argv: list[str] | None = None) -> int:
         recipe = recipe.replace(**changes)
     print(recipe.describe(), file=sys.stderr)
     t0 = time.perf_counter()
-    res = train_recipe(game, recipe, cache_dir=args.cache_dir, workers=args.workers,
-                       pool=args.pool)
+    try:
+        res = train_recipe(game, recipe, cache_dir=args.cache_dir, workers=args.workers,
+                           pool=args.pool)
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the pools are stopped by now
+        kind = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+        print(f"bench_recipe: {kind}; a rerun with the same --cache-dir resumes the "
+              "ground truth", file=sys.stderr)
+        return 143 if isinstance(exc, Terminated) else 130
     name = args.name or game.name
     out = Path(args.out) if args.out else (Path(__file__).parent / "results" /
                                            f"recipe_{name}_{time.strftime('%Y-%m-%d')}.json")
@@ -75,6 +91,9 @@ def main(argv: list[str] | None = None) -> int:
               "load_average_at_end": list(os.getloadavg()),
               "meta": run_metadata(seed=list(recipe.seeds), config=vars(args))}
     out.write_text(json.dumps(record, indent=2, default=str) + "\n")
+    if args.save_model:
+        res.model.save(args.save_model)
+        print(f"saved the kept model to {args.save_model}")
     print(res.stage_table())
     print(res.accuracy_line())
     print(f"wrote {out}")

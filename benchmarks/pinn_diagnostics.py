@@ -4,7 +4,9 @@ Prints, for a saved model and a dataset of certified states (benchmarks/RESULTS.
 mean ``V̂ - V`` with both players on the PINN (two simulator steps), each player on
 the PINN against the other's certified open-loop schedule, the share of wrong
 bang-bang entries along the certified trajectories, ``V_NN - V`` along them, how
-concentrated the loss is (mean without the worst ``--worst`` states) and the Nash
+concentrated the loss is (quantiles, the states where a player loses more than
+0.02 or 0.05 and their share of the mean, the mean without the worst ``--worst``
+states) and the Nash
 gap of the closed-loop outcome on those worst states.
 
 ``--by-time`` adds, per grid time along the certified trajectories (of EVAL.h5
@@ -16,13 +18,16 @@ gradient of the open-loop value: central differences (``h = 1e-4``) of
 certified equilibrium payoffs give ``grad V_OL``, and the controls it implies
 are compared with the certified ones and the network's. ``--multiplicity``
 solves every state again (:func:`swarmocp.solve_open_loop` returns all the
-distinct certified equilibria it finds) and splits the loss between states
-with one and with several equilibria; on the latter it also compares the
-closed-loop outcome with the *nearest* certified equilibrium, not only the
-selected one (the dataset's selection rule: largest ``J1 + J2``).
+distinct certified equilibria it finds; a dataset of format version 2 or later
+stores them, and is read instead unless ``--resolve``) and splits the loss
+between states with one and with several equilibria; on the latter it also
+compares the closed-loop outcome with the *nearest* certified equilibrium, not
+only the selected one (the dataset's selection rule: largest ``J1 + J2``), and
+says how far the selected equilibrium's payoffs are above the others'.
+``--first N`` keeps the samples ``[0, N)`` only (a recipe pool's held-out block).
 
     python benchmarks/pinn_diagnostics.py MODEL.pt EVAL.h5 [--worst 15] [--by-time]
-        [--max-states 300] [--fd-states 26,1,19] [--multiplicity]
+        [--max-states 300] [--fd-states 26,1,19] [--multiplicity [--resolve]] [--first N]
 """
 
 from __future__ import annotations
@@ -53,13 +58,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--multiplicity", action="store_true",
                    help="split the loss by the number of certified equilibria (re-solves "
                    "every state)")
+    p.add_argument("--resolve", action="store_true",
+                   help="--multiplicity: solve the states again even where the dataset "
+                   "stores its alternative equilibria")
+    p.add_argument("--first", type=int, default=None,
+                   help="only the samples [0, FIRST) (e.g. a recipe pool's held-out block)")
     p.add_argument("--skip-summary", action="store_true",
                    help="only the --by-time / --fd-states parts")
     args = p.parse_args(argv)
+    if args.first is not None and args.first < 1:
+        p.error(f"--first must be >= 1; got {args.first}")
     ds = load_dataset(args.dataset)
     game, model = ds.game, load_model(args.model)
     keep = np.array([i for i in np.flatnonzero(ds.done & ds.certified)
-                     if ds.schedule(i) is not None])
+                     if ds.schedule(i) is not None
+                     and (args.first is None or i < args.first)])
     x1, x2, V = ds.x1_0[keep], ds.x2_0[keep], ds.payoffs[keep]
     bank = ScheduleBank([ds.schedule(i) for i in keep], game.graph.u_min_array)
 
@@ -71,7 +84,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.fd_states:
         fd_check(ds, model, [int(v) for v in args.fd_states.split(",")])
     if args.multiplicity:
-        multiplicity(game, x1, x2, V, diff(model), keep)
+        stored = None
+        if not args.resolve and int(ds.meta.get("format_version", 1)) >= 2:
+            stored = [np.concatenate([V[k:k + 1], ds.alternatives["payoffs"][
+                ds.alternatives_of(int(i))]]) for k, i in enumerate(keep)]
+        multiplicity(game, x1, x2, V, diff(model), keep, stored)
     if args.skip_summary:
         return 0
     print(f"{len(keep)} certified pure states")
@@ -91,6 +108,13 @@ def main(argv: list[str] | None = None) -> int:
                     range(0, len(t), 10)])
     print(f"V_NN - V along them (player 1, every 10th grid time): "
           f"{(vnn - V[None]).mean(1)[:, 0].round(4)}")
+    q = np.percentile(d, [1, 5, 10, 25, 50], axis=0)
+    print("quantiles of V̂-V (1, 5, 10, 25, 50 %), player 1: "
+          f"{q[:, 0].round(4).tolist()}, player 2: {q[:, 1].round(4).tolist()}")
+    for cut in (0.02, 0.05):
+        tail = d.min(axis=1) < -cut
+        print(f"states where a player loses more than {cut}: {int(tail.sum())} of {len(d)}, "
+              f"their share of the mean {(d[tail].sum(0) / len(d)).round(5)}")
     order = np.argsort(d.sum(1))
     worst = order[:args.worst]
     print(f"median(V̂-V) {np.median(d, 0).round(5)}; without the worst {args.worst}: "
@@ -102,12 +126,21 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def multiplicity(game, x1, x2, V, d, keep) -> None:
-    """Closed-loop loss ``d = V̂ - V`` on states with one vs several certified equilibria."""
-    eqs = []
-    for a, b in zip(x1, x2, strict=True):
-        r = so.solve_open_loop(game, a, b)
-        eqs.append(np.asarray(r.diagnostics.get("equilibria_payoffs") or [r.payoffs], float))
+def multiplicity(game, x1, x2, V, d, keep, stored=None) -> None:
+    """Closed-loop loss ``d = V̂ - V`` on states with one vs several certified equilibria.
+
+    ``stored``: per state, the payoffs of its certified equilibria (selected first), as a
+    dataset stores them; None: solve every state again.
+    """
+    if stored is not None:
+        print("equilibria: the dataset's stored alternatives")
+        eqs = [np.asarray(e, float) for e in stored]
+    else:
+        eqs = []
+        for a, b in zip(x1, x2, strict=True):
+            r = so.solve_open_loop(game, a, b)
+            eqs.append(np.asarray(r.diagnostics.get("equilibria_payoffs") or [r.payoffs],
+                                  float))
     n_eq = np.array([e.shape[0] for e in eqs])
     multi = n_eq > 1
     n = len(d)
@@ -117,6 +150,9 @@ def multiplicity(game, x1, x2, V, d, keep) -> None:
             print(f"  {name} ({int(m.sum())} states): mean(V̂-V) {d[m].mean(0).round(5)}, "
                   f"share of the overall mean {(d[m].sum(0) / n).round(5)}")
     if multi.any():
+        low = np.array([e.min(axis=0) for e in eqs])
+        print(f"  selected minus the lowest certified equilibrium's payoff, mean over all "
+              f"{n} states: {(V - low).mean(0).round(5)}")
         J = V + d  # closed-loop payoffs
         near = np.array([e[np.argmin(np.max(np.abs(e - J[i]), axis=1))] for i, e in
                          enumerate(eqs)])
