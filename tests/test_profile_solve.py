@@ -14,7 +14,7 @@ from swarmocp.groundtruth import _iteration as itm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-import profile_solve as ps  # noqa: E402
+import profile_solve as ps
 
 
 def test_profiled_solve_equals_the_plain_one_and_phases_add_up() -> None:
