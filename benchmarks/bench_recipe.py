@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import sys
 import time
 from pathlib import Path
@@ -53,12 +52,9 @@ def main(argv: list[str] | None = None) -> int:
 
     import swarmocp as so
     from pinn import default_recipe, train_recipe
-    from swarmocp.cli.common import Terminated
+    from swarmocp.cli.common import Terminated, raise_on_sigterm
 
-    def terminate(signum: int, frame: object) -> None:  # stop as on Ctrl-C: pools stopped
-        raise Terminated()
-
-    signal.signal(signal.SIGTERM, terminate)
+    raise_on_sigterm()  # a SIGTERM stops as Ctrl-C does: the pools are stopped
 
     if args.game:
         game = so.SwarmGame.from_toml(args.game)

@@ -20,9 +20,9 @@ the solver's own internal functions (wrapped for the run, results unchanged):
 - ``double oracle`` and ``other`` (selection, bound, result assembly).
 
 It also counts cheap and full best responses, grid-stage and exact-sweep calls.
-Wrapping adds a few microseconds per call (the total is timed both ways: the
-``overhead`` line compares the profiled median with an unwrapped solve of the
-same states).
+The same states are first solved unwrapped, and each graph's line gives both
+medians (profiled and unprofiled), so that the timers' cost can be read off
+against the noise between solves.
 
     python benchmarks/profile_solve.py --graphs ring10,ring20,ring30,grid4x4,grid5x5 \\
         --states 3 --out benchmarks/results/profile_solve_NAME.json
@@ -99,7 +99,6 @@ def install(prof: Profiler) -> None:
     from swarmocp.groundtruth import _bestresponse as brm
     from swarmocp.groundtruth import _costate as csm
     from swarmocp.groundtruth import _iteration as itm
-    from swarmocp.groundtruth import _oracle as orm
     from swarmocp.groundtruth import _solve as svm
 
     def br_kind(game: Any, player: int, *a: Any, options: Any = None, **k: Any) -> str:
@@ -113,7 +112,6 @@ def install(prof: Profiler) -> None:
               else "restarts")
     prof.wrap(svm, "nash_gap", lambda *a, **k: "restart screens")
     prof.wrap(svm, "double_oracle", lambda *a, **k: "double oracle")
-    del orm
     inner = lambda label: (lambda *a, **k: label if prof.inside("full BR") else None)  # noqa: E731
     prof.wrap(brm, "costate_search", inner("costate search"))
     prof.wrap(csm, "_grid_stage", inner("grid stage"))

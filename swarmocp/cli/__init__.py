@@ -12,13 +12,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
-import signal
 import sys
-import threading
 from collections.abc import Sequence
-from typing import Any
 
-from .common import CLIError, Terminated
+from .common import CLIError, Terminated, raise_on_sigterm
 
 __all__ = ["CLIError", "build_parser", "entry_point", "main"]
 
@@ -50,16 +47,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _on_sigterm(signum: int, frame: Any) -> None:
-    raise Terminated()
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the exit code (0 success, 1 failed run, 2 bad input, 130 interrupted,
     143 terminated by SIGTERM)."""
     parser = build_parser()
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _on_sigterm)
+    raise_on_sigterm()
     try:
         args = parser.parse_args(argv)
         if args.command is None:

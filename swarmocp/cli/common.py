@@ -7,7 +7,9 @@ import json
 import math
 import os
 import shutil
+import signal
 import sys
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -21,12 +23,24 @@ from ..game import SwarmGame
 __all__ = ["CLIError", "Terminated", "add_game_options", "check_output_dir", "check_output_file",
            "check_training_outputs", "cleanup_new_dir", "game_from_args", "interrupt_code",
            "nonneg_int", "parse_density", "positive_float", "positive_int", "print_json",
-           "require_torch"]
+           "raise_on_sigterm", "require_torch"]
 
 
 class Terminated(KeyboardInterrupt):
     """SIGTERM, raised by the CLI's handler where the program is, so that it stops as on
     Ctrl-C: pools stopped, files closed, the interrupt's message printed (exit code 143)."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
+def raise_on_sigterm() -> None:
+    """Make SIGTERM raise :class:`Terminated` where the program is (main thread only), so
+    that ``except``/``finally`` blocks run: worker pools stopped, files closed. Without it
+    the process dies at once and its pool's workers are left running."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _on_sigterm)
 
 
 def interrupt_code(exc: KeyboardInterrupt) -> int:
