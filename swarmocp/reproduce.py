@@ -59,6 +59,7 @@ class CaseBudget:
     nashq_overrides: dict[str, Any] = field(default_factory=dict)
     n_gap: int | None = None
     n_guided: int = 10
+    n_figure_states: int = 4  # states drawn in the density and final-distribution figures
     n_exploitability: int = 0  # exploitability on the first N certified states (issue 19)
     temperature_from: str | None = None  # key of a hot variant whose PINN joins Fig. 7
     temperature_alpha: float | None = 20.0  # hot open-loop solves in Fig. 7 (None: skip)
@@ -135,6 +136,8 @@ def _smoke() -> list[CaseBudget]:
     The reports simulate with a 4x coarser step (0.02; the exploitability search's
     step, 0.025 by default, may not be finer): their feedback rollouts, one policy
     call per step, were most of the smoke run's time (250 of 811 s of the suite).
+    They draw one state per figure: the density figures (one panel per state and
+    region, laid out by matplotlib's ``tight_layout``) were then about 40 % of it.
     """
     tiny = {"steps": 30, "lbfgs_steps": 0}
     q = {"episodes": 2}
@@ -159,7 +162,7 @@ def _smoke() -> list[CaseBudget]:
         CaseBudget(key="ten-region", case="ten-region", temperature_alpha=None,
                    **rec(2, steps=10), n_gap=1, n_guided=0),
     ]
-    return [dataclasses.replace(c, dt=0.02) for c in cases]
+    return [dataclasses.replace(c, dt=0.02, n_figure_states=1) for c in cases]
 
 
 BUDGETS = {"quick": _quick, "recipe": _recipe, "paper": _paper, "smoke": _smoke}
@@ -357,6 +360,7 @@ def reproduce(out_dir: str | Path, *, mode: str = "quick", workers: int | None =
                 metrics = validate(data, methods, report_dir, dt=b.dt, n_states=n_report,
                                    n_gap=b.n_gap,
                                    n_guided=b.n_guided, n_exploitability=b.n_exploitability,
+                                   n_figure_states=b.n_figure_states,
                                    temperature_methods=temp,
                                    temperature_alpha=b.temperature_alpha,
                                    budgets={"mode": mode, **{k: v for k, v in b.describe()
