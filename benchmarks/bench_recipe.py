@@ -10,7 +10,9 @@ recipe (``pinn.default_recipe``, with any reduction given here, which makes it
 ``"custom"``), the kept seed and each seed's validation score, the held-out
 ``mean(V̂_i - V_i)`` per player with its standard error and state count, and
 the wall and CPU seconds of every stage (ground truth, loading, training and
-selection, held-out evaluation), plus the run's metadata under ``"meta"``.
+selection, held-out evaluation), the peak resident memory of this process and of
+its largest worker process (``peak_rss_mb``), plus the run's metadata under
+``"meta"``.
 Add a row for the file to ``benchmarks/results/INDEX.md``.
 """
 
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import sys
 import time
 from pathlib import Path
@@ -26,6 +29,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _meta import run_metadata
+
+
+def _peak_rss_mb() -> dict[str, float]:
+    """Peak resident set sizes (MiB, Linux ``ru_maxrss`` in KiB): this process, and the
+    largest of its finished child processes (dataset workers, parallel seeds)."""
+    return {"self": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "largest_child": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -85,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     record = {"game": name, "game_toml": game.to_toml(), **res.to_dict(),
               "total_wall_s": time.perf_counter() - t0,
               "load_average_at_end": list(os.getloadavg()),
+              "peak_rss_mb": _peak_rss_mb(),
               "meta": run_metadata(seed=list(recipe.seeds), config=vars(args))}
     out.write_text(json.dumps(record, indent=2, default=str) + "\n")
     if args.save_model:
@@ -92,6 +103,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"saved the kept model to {args.save_model}")
     print(res.stage_table())
     print(res.accuracy_line())
+    rss = record["peak_rss_mb"]
+    print(f"peak resident memory: {rss['self']:.0f} MiB (this process), "
+          f"{rss['largest_child']:.0f} MiB (largest worker process)")
     print(f"wrote {out}")
     return 0
 
