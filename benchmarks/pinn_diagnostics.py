@@ -1,12 +1,13 @@
 """Where a PINN's closed-loop loss comes from, against a certified ground-truth dataset.
 
 Prints, for a saved model and a dataset of certified states (benchmarks/RESULTS.md):
-mean ``V̂ - V`` with both players on the PINN (two simulator steps), each player on
-the PINN against the other's certified open-loop schedule, the share of wrong
-bang-bang entries along the certified trajectories, ``V_NN - V`` along them, how
-concentrated the loss is (quantiles, the states where a player loses more than
-0.02 or 0.05 and their share of the mean, the mean without the worst ``--worst``
-states) and the Nash
+the scale (mean and standard deviation of the certified values ``V``, and the loss
+of both players keeping every rate at ``u_min``, a do-nothing reference), mean
+``V̂ - V`` with both players on the PINN (two simulator steps), each player on the
+PINN against the other's certified open-loop schedule, the share of wrong bang-bang
+entries along the certified trajectories, ``V_NN - V`` along them, how concentrated
+the loss is (quantiles, the states where a player loses more than 0.02 or 0.05 and
+their share of the mean, the mean without the worst ``--worst`` states) and the Nash
 gap of the closed-loop outcome on those worst states.
 
 ``--by-time`` adds, per grid time along the certified trajectories (of EVAL.h5
@@ -92,6 +93,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.skip_summary:
         return 0
     print(f"{len(keep)} certified pure states")
+    lo = game.graph.u_min_array
+    stay = so.OpenLoopSchedule(times=np.array([0.0, game.horizon]), u1=lo[None], u2=lo[None])
+    print(f"scale: certified V mean {V.mean(0).round(5)}, standard deviation "
+          f"{V.std(0).round(5)}; both players on u_min throughout, minus V: "
+          f"{diff(stay).mean(0).round(5)}")
     d = diff(model)
     print(f"both on the PINN, dt=0.01: mean(V̂-V) {d.mean(0).round(5)}; dt=0.0025: "
           f"{diff(model, 0.0025).mean(0).round(5)}")
