@@ -57,8 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fd-states", default="",
                    help="comma-separated sample indices for the grad V_OL check at t = 0")
     p.add_argument("--multiplicity", action="store_true",
-                   help="split the loss by the number of certified equilibria (re-solves "
-                   "every state)")
+                   help="split the loss by the number of certified equilibria (the dataset's "
+                   "stored alternatives; without them, or with --resolve, every state is "
+                   "solved again)")
     p.add_argument("--resolve", action="store_true",
                    help="--multiplicity: solve the states again even where the dataset "
                    "stores its alternative equilibria")
