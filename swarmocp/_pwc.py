@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._compiled import flows as _flows
 from .game import SwarmGame
 from .policy import OpenLoopSchedule
 
@@ -25,30 +26,21 @@ __all__ = [
     "switching_times",
 ]
 
-_TAYLOR_ORDER = 12
-
 
 def expm_batch(A: np.ndarray) -> np.ndarray:
     """Matrix exponential of a batch ``(..., M, M)`` by scaling and squaring a Taylor series.
 
-    Scaled to 1-norm <= 1/4 and summed to order 12, so the truncation error is
-    below 1e-17 relative; generators of this game are small and dense, where
+    The compiled kernel :func:`swarmocp._compiled.flows.expm_batch`: the batch is scaled
+    by its largest 1-norm to at most 1/4 and summed to order 12, so the truncation
+    error is below 1e-17 relative; generators of this game are small and dense, where
     this is faster than :func:`scipy.linalg.expm` and as accurate.
     """
     A = np.asarray(A, dtype=float)
     M = A.shape[-1]
     if A.size == 0:
         return np.broadcast_to(np.eye(M), A.shape).copy()
-    nrm = float(np.abs(A).sum(axis=-2).max())
-    s = int(np.ceil(np.log2(nrm / 0.25))) if nrm > 0.25 else 0
-    X = A / (2.0 ** s)
-    eye = np.eye(M)
-    out = eye + X / _TAYLOR_ORDER
-    for k in range(_TAYLOR_ORDER - 1, 0, -1):
-        out = eye + (X @ out) / k
-    for _ in range(s):
-        out = out @ out
-    return out
+    flat = np.ascontiguousarray(A.reshape(-1, M, M))
+    return _flows.expm_batch(flat).reshape(A.shape)
 
 
 def flows(game: SwarmGame, times: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -197,27 +197,6 @@ def test_best_response_options_validated():
         best_response(get_case("two-region"), 1, [0.5, 0.5], [0.5, 0.5], options={"bogus": 1})
 
 
-def test_sweep_pattern_tables_are_exact_and_cache_independent():
-    """Block-tabulated step flows (issue 21): the final state of an extremal equals the dense
-    matrix-exponential flow, and neither depends on what the pattern cache holds."""
-    from swarmocp.groundtruth import _sweep
-
-    game = so.SwarmGame(graph=so.Graph.ring(12), horizon=2.5, alpha=1.0, name="ring12-test")
-    rng = np.random.default_rng(3)
-    C = rng.normal(size=(6, 12))
-    x0 = rng.dirichlet(np.ones(12))
-    warm = [_sweep._extremal_control(game, c) for c in C]
-    x_warm = [_sweep._final_state(game, t, u, x0) for t, u in warm]
-    _sweep._PATTERNS.clear()  # cold tables: bit-identical results
-    for c, (t, u), xw in zip(C, warm, x_warm, strict=True):
-        t2, u2 = _sweep._extremal_control(game, c)
-        np.testing.assert_array_equal(t2, t)
-        np.testing.assert_array_equal(u2, u)
-        np.testing.assert_array_equal(_sweep._final_state(game, t, u, x0), xw)
-        np.testing.assert_allclose(xw, forward(flows(game, t, u), x0)[-1], atol=1e-13)
-        assert len(t) > 2  # switches happened: arcs longer and shorter than one block
-
-
 def test_anderson_costate_search_values_are_exact():
     """Every value of the accelerated fixed-point search is the exact payoff of its control."""
     from swarmocp.groundtruth._bestresponse import response_objective

@@ -43,7 +43,8 @@ PACKAGES = ("swarmocp", "pinn", "nashq")
 LAYERS: list[list[str]] = [
     # model data and helpers that import nothing from the project
     ["swarmocp._io", "swarmocp._workers", "swarmocp._version", "swarmocp.graph", "swarmocp.states",
-     "swarmocp.algebra", "swarmocp.configfile", "swarmocp.bimatrix", "swarmocp._torch"],
+     "swarmocp.algebra", "swarmocp.configfile", "swarmocp.bimatrix", "swarmocp._torch",
+     "swarmocp._compiled", "swarmocp._compiled.*"],
     # the game value and its presets
     ["swarmocp.game", "swarmocp.cases"],
     # views of one game: CasADi functions, policies, exact flows, export
@@ -72,6 +73,12 @@ LAYERS: list[list[str]] = [
 #: Internal orders, low to high, checked for imports between two modules of
 #: the same package. Same matching rules as :data:`LAYERS`.
 INTERNAL: dict[str, list[list[str]]] = {
+    "swarmocp._compiled": [
+        ["swarmocp._compiled._jit"],
+        ["swarmocp._compiled.flows"],
+        ["swarmocp._compiled.*"],
+        ["swarmocp._compiled"],
+    ],
     "swarmocp.groundtruth": [
         ["swarmocp.groundtruth._checks"],  # argument validation, no project imports
         ["swarmocp.groundtruth._sweep"],

@@ -45,7 +45,8 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
-from .._pwc import compress, expm_batch, flows, forward, merge_times, resample
+from .._compiled import gradient as _gradient
+from .._pwc import compress, flows, forward, merge_times, resample
 from ..game import SwarmGame
 from ..policy import OpenLoopSchedule
 from ..simulate import simulate
@@ -342,32 +343,16 @@ class _GridProblem:
         self.times = times
         self.h = np.diff(times)
         self.K, self.E = self.h.size, game.n_edges
-        g = game.graph
-        self.S_T = g.source_matrix.T
-        self.D = g.incidence
-        self.Bs = g.control_matrices
         self.n_eval = 0
 
     def evaluate(self, uflat: np.ndarray) -> tuple[float, np.ndarray]:
         self.n_eval += 1
-        K, E = self.K, self.E
-        u = uflat.reshape(K, E)
-        A = self.game.graph.generator(u) * self.h[:, None, None]  # (K, M, M)
-        Ex = expm_batch(_GL_NODES[:, None, None, None] * A[None])  # (3, K, M, M)
-        half = Ex[1]  # the middle Gauss node is 1/2
-        P = half @ half
-        xs = forward(P, self.x0)
+        g = self.game.graph
+        u = np.ascontiguousarray(uflat, dtype=float).reshape(self.K, self.E)
+        xs, xi = _gradient.grid_forward(g.sources, g.targets, self.h, u, self.x0, _GL_NODES)
         val, lam_T = response_objective(self.game, xs[-1], self.Y, self.w)
-        lams = [lam_T]
-        for k in range(K - 1, -1, -1):
-            lams.append(P[k].T @ lams[-1])
-        lam = np.stack(lams[::-1])  # (K+1, M)
-        # sigma at the Gauss nodes: xi_j = expm(tau_j A_k) x_k,
-        # mu_j = expm((1 - tau_j) A_k)^T lam_{k+1}
-        xi = np.einsum("jkmn,kn->jkm", Ex[:3], xs[:-1])
-        mu = np.einsum("jknm,kn->jkm", Ex[2::-1], lam[1:])
-        sig = (xi @ self.S_T) * (mu @ self.D)  # (3, K, E)
-        grad = np.tensordot(_GL_WEIGHTS, sig, axes=1) * self.h[:, None]
+        grad = _gradient.grid_gradient(g.sources, g.targets, self.h, u, xi,
+                                       np.ascontiguousarray(lam_T), _GL_NODES, _GL_WEIGHTS)
         return val, grad.ravel()
 
     def value(self, u: np.ndarray) -> tuple[float, np.ndarray]:

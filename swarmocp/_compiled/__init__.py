@@ -1,0 +1,23 @@
+"""Compiled array kernels of the exact piecewise-constant flows (docs/model.md, "Dynamics").
+
+The ground truth's inner loops (matrix exponentials of small generators, the
+exact bang-bang costate sweep, the proof's arc check, the batched step-grid
+sweeps) are a few thousand floating-point operations each, called tens of
+thousands of times per solve: in numpy their cost is interpreter and small-array
+overhead. Here they are compiled once per machine with numba
+(:func:`._jit.kernel`: ``cache=True`` writes the machine code next to this package,
+so a new process loads it instead of compiling again).
+
+Every kernel takes and returns plain numpy arrays and scalars: nothing here
+imports the rest of the project (the model layer builds the arrays: generators,
+incidence, bounds), so each formula keeps one implementation.
+
+Modules, one concept each:
+
+- :mod:`.flows`: matrix exponentials and forward/backward products;
+- :mod:`.sweep`: the exact bang-bang costate sweep and exact final states;
+- :mod:`.bound`: the proof's HJB sign check along an extremal control's arcs;
+- :mod:`.grid`: batched step-grid sweeps of many terminal costates.
+"""
+
+from __future__ import annotations
