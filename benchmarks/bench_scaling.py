@@ -17,11 +17,13 @@ horizon 2.5), all in this one process:
   **median** of these ``K`` wall times is the number the issue's targets are
   about (``median_s``; ``median_cpu_s`` is the same in CPU seconds).
 
-``--baseline REV`` (default ``5af0589``, the code before issue 21) solves the
-same states, graph by graph right after this code, with the package at git
-revision ``REV``: a temporary ``git worktree`` imported through ``PYTHONPATH`` by
-a subprocess that runs this script's ``--worker`` mode (graphs are passed as
-edge lists, so the baseline needs none of today's constructors). Each graph's
+``--baseline REV`` (default ``037ed66``, the solver before its compiled
+kernels) solves the same states, graph by graph right after this code, with the
+package at git revision ``REV``: a temporary ``git worktree`` imported through
+``PYTHONPATH`` by a subprocess that runs this script's ``--worker`` mode
+(graphs are passed as edge lists, so the baseline needs none of today's
+constructors; the worktree and the comparison are ``_baseline.py``'s, shared
+with ``bench_ground_truth.py``). Each graph's
 baseline gets ``--baseline-budget`` seconds (first call included); when they run
 out (counted from its first call, after the subprocess's imports) the
 subprocess is killed, the states it finished are kept and the graph is marked
@@ -54,9 +56,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import re
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -68,14 +68,12 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import _baseline
 import numpy as np
+from _baseline import DEFAULT_BASELINE, REPO
 
-REPO = Path(__file__).resolve().parents[1]
 DEFAULT_GRAPHS = ("ring4,ring10,ring20,ring30,ring40,ring50,"
                   "grid3x3,grid4x4,grid5x5,grid6x6")
-DEFAULT_BASELINE = "5af0589"
-#: Certified payoffs of the two revisions further apart than this count as different equilibria.
-PAYOFF_TOL = 1e-6
 #: Seconds a baseline subprocess may take to import and warm up before its budget starts.
 STARTUP_S = 120.0
 _SPEC = re.compile(r"^(ring|line|star|oneway-line|oneway-star)(\d+)$|^grid(\d+)x(\d+)$")
@@ -177,30 +175,9 @@ def _worker(spec_path: str, out_path: str) -> int:
     return 0
 
 
-class Baseline:
-    """A temporary ``git worktree`` at ``rev`` whose package a subprocess imports."""
-
-    def __init__(self, rev: str):
-        proc = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--verify", "--quiet",
-                               f"{rev}^{{commit}}"], capture_output=True, text=True, check=False)
-        if proc.returncode != 0:
-            raise ValueError(f"--baseline {rev!r} is not a commit of {REPO}")
-        self.rev, self.commit = rev, proc.stdout.strip()
-        self.path: Path | None = None
-
-    def __enter__(self) -> Baseline:
-        self.path = Path(tempfile.mkdtemp(prefix=f"swarmocp-baseline-{self.commit[:7]}-"))
-        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "--quiet",
-                        str(self.path), self.commit], check=True, capture_output=True)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.path is not None:
-            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force",
-                            str(self.path)], check=False, capture_output=True)
-            shutil.rmtree(self.path, ignore_errors=True)
-            subprocess.run(["git", "-C", str(REPO), "worktree", "prune"], check=False,
-                           capture_output=True)
+class Baseline(_baseline.Baseline):
+    """A temporary ``git worktree`` at ``rev`` whose package a subprocess imports
+    (:class:`_baseline.Baseline`), run one graph at a time."""
 
     def run(self, spec: dict[str, Any], budget_s: float, progress: bool) -> dict[str, Any]:
         """Solve ``spec`` at this revision within ``budget_s`` seconds; records and stop info."""
@@ -208,7 +185,7 @@ class Baseline:
         with tempfile.TemporaryDirectory(prefix="bench-scaling-") as tmp:
             spec_path, out_path = Path(tmp) / "spec.json", Path(tmp) / "out.jsonl"
             spec_path.write_text(json.dumps({**spec, "progress": progress, "label": "baseline"}))
-            env = {**os.environ, "PYTHONPATH": str(self.path / "")}
+            env = self.env()
             cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(spec_path),
                    str(out_path)]
             t0 = time.time()
@@ -234,10 +211,7 @@ class Baseline:
         records = [e for e in events if e["event"] == "solve"]
         out: dict[str, Any] = {"records": records, "stopped": stopped, "returncode": rc,
                                "elapsed_s": t_end - t0, "budget_s": budget_s}
-        files = {r["swarmocp_file"] for r in records}
-        if files and not all(str(self.path) in f for f in files):
-            raise RuntimeError(f"the baseline subprocess imported swarmocp from {sorted(files)}, "
-                               f"not from the worktree {self.path}")
+        self.check_imported(r["swarmocp_file"] for r in records)
         if stopped and events and events[-1]["event"] == "start":
             last = events[-1]
             out["unfinished"] = {"kind": last["kind"], "index": last["index"],
@@ -268,21 +242,11 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def compare(new: list[dict[str, Any]], base: list[dict[str, Any]]) -> dict[str, Any]:
-    """Ratio of medians over the states both finished; payoff differences where both certified."""
-    a = {r["index"]: r for r in new if r["kind"] == "state"}
-    b = {r["index"]: r for r in base if r["kind"] == "state"}
-    common = sorted(set(a) & set(b))
-    both = [i for i in common if a[i]["success"] and b[i]["success"]]
-    diffs = [float(np.max(np.abs(np.subtract(a[i]["payoffs"], b[i]["payoffs"])))) for i in both]
-    ratio = None
-    if common:
-        ratio = (float(np.median([b[i]["wall_s"] for i in common]))
-                 / float(np.median([a[i]["wall_s"] for i in common])))
-    return {"n_common": len(common), "ratio": ratio, "n_both_certified": len(both),
-            "max_payoff_diff": max(diffs) if diffs else None,
-            "n_payoffs_differ": sum(d > PAYOFF_TOL for d in diffs),
-            "same_equilibrium_kind": sum(a[i]["equilibrium"] == b[i]["equilibrium"]
-                                         for i in common)}
+    """Ratio of medians over the states both finished; payoff differences where both certified
+    (:func:`_baseline.compare_records`)."""
+    return _baseline.compare_records({r["index"]: r for r in new if r["kind"] == "state"},
+                                     {r["index"]: r for r in base if r["kind"] == "state"},
+                                     "wall_s")
 
 
 def fit_exponent(x: Sequence[float], y: Sequence[float]) -> dict[str, Any] | None:
