@@ -24,12 +24,11 @@ For each preset and temperature, ``--n`` Dirichlet(1) initial states (seed 0,
   solver's initial guesses (``SolveOptions().guesses``, as method ``"solve_bvp"``
   tries them), scipy's ``solve_bvp`` on the smoothed PMP boundary-value problem
   with its sharpness continuation
-  (:func:`swarmocp.groundtruth._collocation.bvp_candidate`), and nothing else: no
-  best response, no certificate, no re-simulation. The time is that call's over
-  all guesses, less its last step, the exact-sweep rounding of the terminal
-  costates (``exact_pair``, timed by a wrapper and reported apart as
-  ``rounding_time``); building the guess strategies is not timed (they are the
-  method's input; turning them into the initial mesh is, inside the call). A
+  (:func:`swarmocp.groundtruth._collocation.collocate`), and nothing else: no
+  rounding to exact controls, no best response, no certificate, no
+  re-simulation. The time is that call's over all guesses; building the guess
+  strategies is not timed (they are the method's input; turning them into the
+  initial mesh is, inside the call). A
   state counts as converged when some guess's every continuation stage converged.
 
 Per row: PMP convergence rate, certified rate (Nash gap <= tol), pure and
@@ -202,45 +201,25 @@ def _paper(game: Any, x1: np.ndarray, x2: np.ndarray, bvp_options: dict[str, Any
            ) -> dict[str, Any]:
     """The paper's method alone on one state: collocation from each of the solver's guesses.
 
-    Calls :func:`~swarmocp.groundtruth._collocation.bvp_candidate` per guess (what method
-    ``"solve_bvp"`` does before its best responses) and times it, less its closing
-    exact-sweep rounding (``exact_pair``, wrapped by a timer for the call: ``bvp_candidate``
-    offers no collocation-only entry point). The guess strategies are built untimed.
+    Times :func:`~swarmocp.groundtruth._collocation.collocate` per guess (what method
+    ``"solve_bvp"`` does before rounding to exact controls and its best responses: scipy's
+    ``solve_bvp`` through the sharpness continuation). The guess strategies are built
+    untimed (they are the method's input).
     """
     from swarmocp.groundtruth import SolveOptions, _collocation
     from swarmocp.groundtruth._shooting import initial_guess
 
     opts = SolveOptions(collocation=bvp_options)
-    real = _collocation.exact_pair
-    rounding: list[tuple[float, float]] = []
-
-    def timed_exact_pair(*a: Any, **k: Any) -> Any:
-        t0, c0 = time.perf_counter(), time.process_time()
-        try:
-            return real(*a, **k)
-        finally:
-            rounding.append((time.perf_counter() - t0, time.process_time() - c0))
-
     guesses = []
-    _collocation.exact_pair = timed_exact_pair
-    try:
-        for g in opts.guesses:
-            s1, s2 = initial_guess(game, x1, x2, g)
-            n0 = len(rounding)
-            t0, c0 = time.perf_counter(), time.process_time()
-            c = _collocation.bvp_candidate(game, x1, x2, s1, s2, options=opts.collocation)
-            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-            if len(rounding) != n0 + 1:
-                raise RuntimeError("bvp_candidate no longer calls _collocation.exact_pair once; "
-                                   "the paper variant cannot take the rounding out of its time")
-            rw, rc = rounding[-1]
-            guesses.append({"guess": str(g), "status": c.status.name,
-                            "converged": bool(c.converged), "iterations": int(c.iterations),
-                            "n_nodes": int(c.n_nodes), "sharpness": float(c.sharpness),
-                            "wall_time": wall - rw, "cpu_time": cpu - rc,
-                            "rounding_time": rw, "message": c.message})
-    finally:
-        _collocation.exact_pair = real
+    for g in opts.guesses:
+        s1, s2 = initial_guess(game, x1, x2, g)
+        t0, c0 = time.perf_counter(), time.process_time()
+        c = _collocation.collocate(game, x1, x2, s1, s2, options=opts.collocation)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        guesses.append({"guess": str(g), "status": c.status.name,
+                        "converged": bool(c.converged), "iterations": int(c.iterations),
+                        "n_nodes": int(c.mesh.size), "sharpness": float(c.sharpness),
+                        "wall_time": wall, "cpu_time": cpu, "message": c.message})
     converged = any(g["converged"] for g in guesses)
     return {"status": "CONVERGED" if converged else
             "+".join(sorted({g["status"] for g in guesses})),
@@ -248,8 +227,7 @@ def _paper(game: Any, x1: np.ndarray, x2: np.ndarray, bvp_options: dict[str, Any
             "pmp_converged": converged,
             "n_guesses_converged": sum(g["converged"] for g in guesses),
             "wall_time": sum(g["wall_time"] for g in guesses),
-            "cpu_time": sum(g["cpu_time"] for g in guesses),
-            "rounding_time": sum(g["rounding_time"] for g in guesses), "guesses": guesses}
+            "cpu_time": sum(g["cpu_time"] for g in guesses), "guesses": guesses}
 
 
 def _paper_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -265,8 +243,6 @@ def _paper_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "median_time": float(np.median(times)),
         "max_time": float(np.max(times)),
         "median_cpu_time": float(np.median([r["cpu_time"] for r in rows])),
-        # the exact-sweep rounding inside bvp_candidate, not in the times above
-        "median_rounding_time": float(np.median([r["rounding_time"] for r in rows])),
     }
 
 

@@ -37,7 +37,7 @@ def test_paper_variant_without_baseline_and_resume(tmp_path: Path, capsys: Any) 
     # the paper's method alone: convergence and time, no certificate
     assert paper["n"] == 2 and paper["pmp_converged"] == 1.0 and paper["guesses_converged"] == 1.0
     assert paper["statuses"] == {"CONVERGED": 2 * len(SolveOptions().guesses)}
-    assert paper["median_time"] > 0 and paper["median_rounding_time"] > 0
+    assert paper["median_time"] > 0
     assert paper["ratio_to_paper"] == 1.0 and "certified" not in paper
     # our certified solve against it, on the same two states
     assert ours["certified"] == 1.0 and ours["n_common_paper"] == 2
@@ -48,7 +48,7 @@ def test_paper_variant_without_baseline_and_resume(tmp_path: Path, capsys: Any) 
     for r in prec:
         assert [g["guess"] for g in r["guesses"]] == list(SolveOptions().guesses)
         assert r["wall_time"] == pytest.approx(sum(g["wall_time"] for g in r["guesses"]))
-        assert all(g["converged"] and g["wall_time"] > 0 and g["rounding_time"] > 0
+        assert all(g["converged"] and g["wall_time"] > 0
                    for g in r["guesses"])
     table = capsys.readouterr().out
     assert "/paper" in table and "\ntwo-region       1 paper " in table

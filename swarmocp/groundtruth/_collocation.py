@@ -35,8 +35,8 @@ from ._checks import check_bool, check_int, check_positive, check_sharpness, coe
 from ._strategy import Strategy
 from ._sweep import extremal_control
 
-__all__ = ["DEFAULT_SHARPNESS", "CollocationOptions", "bvp_candidate", "exact_pair",
-           "guess_mesh"]
+__all__ = ["DEFAULT_SHARPNESS", "Collocation", "CollocationOptions", "bvp_candidate", "collocate",
+           "exact_pair", "guess_mesh"]
 
 #: Continuation schedule of the smoothed law's sharpness (times the inverse switching scale).
 DEFAULT_SHARPNESS = (10.0, 30.0, 100.0, 300.0, 1000.0)
@@ -97,30 +97,45 @@ def _mapped(game: SwarmGame, name: str, n: int) -> Any:
     return f
 
 
-def bvp_candidate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy,
-                  s2: Strategy, *, options: CollocationOptions | dict[str, Any] | None = None,
-                  **fields: Any) -> Candidate:
-    """Solve the smoothed PMP BVP by collocation from the guess ``(s1, s2)``.
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Collocation:
+    """The smoothed PMP BVP solved by collocation (:func:`collocate`): the paper's method.
 
-    Parameters
+    Attributes
     ----------
-    game : SwarmGame
-    x1_0, x2_0 : ndarray, shape (M,)
-        Initial densities.
-    s1, s2 : Strategy
-        The guess pair (its exact rollout and costates are the initial mesh values).
-    options : CollocationOptions or dict, optional
-        Sharpness continuation, initial mesh, ``solve_bvp``'s ``tol`` and ``max_nodes``.
-    **fields
-        Individual fields of :class:`CollocationOptions`, applied on top of ``options``.
+    status : CandidateStatus
+        ``solve_bvp``'s code of the last stage run (0-3), SOLVER_ERROR if it raised on
+        numerical trouble, NOT_CONVERGED for a non-finite solution.
+    message : str
+    converged : bool
+        Every continuation stage converged.
+    iterations : int
+        ``solve_bvp`` iterations over all stages.
+    sharpness : float
+        The last stage's (scaled) sharpness.
+    mesh : ndarray, shape (n,)
+        The last converged stage's mesh (the guess mesh if none converged).
+    y : ndarray, shape (4 M, n)
+        The joint state ``(x1, x2, lam1, lam2)`` on ``mesh``.
+    """
 
-    Returns
-    -------
-    Candidate
-        ``converged`` only if every continuation stage converged; ``status`` is
-        ``solve_bvp``'s code (:class:`CandidateStatus` 0-3), SOLVER_ERROR if it raised on
-        numerical trouble, NOT_CONVERGED for a non-finite solution. The strategies are
-        the exact bang-bang controls of the last converged stage's terminal costates.
+    status: CandidateStatus
+    message: str
+    converged: bool
+    iterations: int
+    sharpness: float
+    mesh: np.ndarray
+    y: np.ndarray
+
+
+def collocate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy,
+              s2: Strategy, *, options: CollocationOptions | dict[str, Any] | None = None,
+              **fields: Any) -> Collocation:
+    """Solve the smoothed PMP BVP by collocation from the guess ``(s1, s2)``: scipy's
+    ``solve_bvp`` through the sharpness continuation, and nothing else (the paper's
+    method alone: no rounding to exact controls, no best response).
+
+    Parameters are those of :func:`bvp_candidate`.
     """
     opts = CollocationOptions.coerce(options)
     if fields:
@@ -170,10 +185,41 @@ def bvp_candidate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strat
             break
         mesh, y = sol.x, sol.y
         converged = stage == len(sharpness) - 1
-    n1, n2, residual = exact_pair(game, x1_0, x2_0, y[:, -1], "solve_bvp")
-    return Candidate(s1=n1, s2=n2, converged=converged, iterations=iterations,
-                     residual=residual, status=status, message=message, method="solve_bvp",
-                     sharpness=k, n_nodes=int(mesh.size))
+    return Collocation(status=status, message=message, converged=converged,
+                       iterations=iterations, sharpness=k, mesh=mesh, y=y)
+
+
+def bvp_candidate(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy,
+                  s2: Strategy, *, options: CollocationOptions | dict[str, Any] | None = None,
+                  **fields: Any) -> Candidate:
+    """Solve the smoothed PMP BVP by collocation from the guess ``(s1, s2)`` (:func:`collocate`)
+    and make it exact: the bang-bang extremals of its terminal costates.
+
+    Parameters
+    ----------
+    game : SwarmGame
+    x1_0, x2_0 : ndarray, shape (M,)
+        Initial densities.
+    s1, s2 : Strategy
+        The guess pair (its exact rollout and costates are the initial mesh values).
+    options : CollocationOptions or dict, optional
+        Sharpness continuation, initial mesh, ``solve_bvp``'s ``tol`` and ``max_nodes``.
+    **fields
+        Individual fields of :class:`CollocationOptions`, applied on top of ``options``.
+
+    Returns
+    -------
+    Candidate
+        ``converged`` only if every continuation stage converged; ``status`` is
+        ``solve_bvp``'s code (:class:`CandidateStatus` 0-3), SOLVER_ERROR if it raised on
+        numerical trouble, NOT_CONVERGED for a non-finite solution. The strategies are
+        the exact bang-bang controls of the last converged stage's terminal costates.
+    """
+    col = collocate(game, x1_0, x2_0, s1, s2, options=options, **fields)
+    n1, n2, residual = exact_pair(game, x1_0, x2_0, col.y[:, -1], "solve_bvp")
+    return Candidate(s1=n1, s2=n2, converged=col.converged, iterations=col.iterations,
+                     residual=residual, status=col.status, message=col.message,
+                     method="solve_bvp", sharpness=col.sharpness, n_nodes=int(col.mesh.size))
 
 
 def guess_mesh(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy,
