@@ -45,7 +45,7 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial import HalfspaceIntersection, QhullError
 
-from .._pwc import expm_batch
+from .._compiled.bound import arc_violation, costates
 from ..game import SwarmGame
 from ._bestresponse import response_objective
 from ._sweep import extremal_control, final_state
@@ -58,9 +58,6 @@ ROUNDING_MARGIN = 1e-12
 #: Assumed l1 accuracy of the vertices returned by Qhull (added through ``phi``'s Lipschitz
 #: constant ``1 + 2 a`` to the bound; see docs/certificates.md, "Soundness").
 VERTEX_ACCURACY = 1e-9
-_LEAF = 1e-15  # per-interval target of the verification's violation integral
-_MAX_DEPTH = 48
-_MAX_INTERVALS = 20000
 
 
 # --------------------------------------------------------------------------- convexity
@@ -148,8 +145,22 @@ class SupportValue:
     n_arcs: int
 
 
+def _arc_arrays(game: SwarmGame, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per arc of the control ``u`` (K, E): the transposed generators ``A(u_k)^T``
+    (K, M, M) and the largest total out-rate of a vertex (K,)."""
+    g = game.graph
+    u = np.asarray(u, dtype=float)
+    K, M = u.shape[0], g.n_vertices
+    AT = np.ascontiguousarray(g.generator(u).transpose(0, 2, 1))
+    bins = (np.arange(K)[:, None] * M + g.sources[None, :]).ravel()
+    rates = np.bincount(bins, weights=u.ravel(), minlength=K * M).reshape(K, M).max(axis=1,
+                                                                                  initial=0.0)
+    return AT, rates
+
+
 def _arc_violation(game: SwarmGame, times: np.ndarray, u: np.ndarray, lam_end: np.ndarray,
-                   crange: float) -> float:
+                   crange: float, *, AT: np.ndarray | None = None,
+                   rates: np.ndarray | None = None) -> float:
     """Bound of ``sum_e span_e int max(0, -f_e) dt`` over all arcs (the HJB sign check).
 
     On arc ``k``, with ``tau = t_{k+1} - t``, ``lam(tau) = expm(tau A_k^T) lam_{k+1}``
@@ -160,74 +171,22 @@ def _arc_violation(game: SwarmGame, times: np.ndarray, u: np.ndarray, lam_end: n
     total out-rate of the arc; ``2 r delta <= 1/4``), so
     ``min f_e >= f_e(tau_a) + sum_k min(0, f_k) delta^k - remainder`` rigorously. Intervals
     whose bound allows a violation above rounding level are bisected, unless the violation
-    is certain (then its bound is accumulated as it is).
+    is certain (then its bound is accumulated as it is). The compiled kernel
+    :func:`swarmocp._compiled.bound.arc_violation` does the work (docs/certificates.md, §3);
+    ``AT`` and ``rates`` (:func:`_arc_arrays`) may be passed where already built.
     """
     g = game.graph
-    D = g.incidence
     lo, hi = g.u_min_array, g.u_max_array
     span = np.where(hi > lo, hi - lo, 0.0)
     if not np.any(span > 0):
         return 0.0
-    h = np.diff(times)
-    K = h.size
-    AT = np.stack([g.generator(u[k]).T for k in range(K)])  # (K, M, M)
+    u = np.asarray(u, dtype=float)
+    if AT is None or rates is None:
+        AT, rates = _arc_arrays(game, u)
     sign = np.where(u >= hi, 1.0, -1.0)  # (K, E)
-    rates = np.array([np.bincount(g.sources, weights=u[k], minlength=g.n_vertices).max()
-                      for k in range(K)])
-    eps = 1e-14 * max(crange, 1e-300)  # rounding of the computed f
-    span_sum = float(span.sum())
-    order = 12
-    # per arc, G[k, j] = A_k^j D / j!, so that lam . G[k, j] = D^T (A_k^T)^j lam / j!: the
-    # Taylor coefficients of every f_e in one product
-    A = AT.transpose(0, 2, 1)
-    G = np.empty((K, order + 1, AT.shape[1], D.shape[1]))
-    G[:, 0] = D
-    for j in range(1, order + 1):
-        G[:, j] = A @ G[:, j - 1] / j
-    G = G.transpose(0, 2, 1, 3).reshape(K, AT.shape[1], -1)  # (K, M, (order+1) E)
-    orders = np.arange(order + 1)
-    # initial intervals: 2 r delta <= 1/4 on every arc
-    n0 = np.maximum(1, np.ceil(8.0 * rates * h)).astype(int)
-    arc = np.repeat(np.arange(K), n0)
-    frac = np.concatenate([np.arange(n) for n in n0])
-    wd = h[arc] / n0[arc]
-    ta = wd * frac
-    live = np.broadcast_to(span > 0, (arc.size, span.size)).copy()  # edges still open
-    total = 0.0
-    for _ in range(_MAX_DEPTH):
-        lam_a = np.einsum("nij,nj->ni", expm_batch(AT[arc] * ta[:, None, None]), lam_end[arc])
-        coef = np.einsum("nm,nmq->nq", lam_a, G[arc]).reshape(arc.size, order + 1, -1)
-        coef *= sign[arc][:, None, :] * (wd[:, None] ** orders)[:, :, None]
-        low = coef[:, 0] + np.minimum(coef[:, 1:], 0.0).sum(axis=1)
-        high = coef[:, 0] + np.maximum(coef[:, 1:], 0.0).sum(axis=1)
-        rem = (2.0 * rates[arc] * wd) ** (order + 1) * crange / math.factorial(order + 1)
-        low -= rem[:, None] + eps
-        high += rem[:, None] + eps
-        part = wd[:, None] * np.maximum(0.0, -low) * span  # (n, E) violation bounds
-        # an edge is settled on an interval when no violation is possible or it is certain
-        certain = live & (high < 0)
-        total += float(part[certain].sum())
-        live &= (low < 0) & ~certain
-        contrib = np.where(live, part, 0.0).sum(axis=1)
-        leaf = live.any(axis=1) & (contrib <= np.maximum(_LEAF, 4.0 * wd * eps * span_sum))
-        total += float(contrib[leaf].sum())
-        live[leaf] = False
-        keep = live.any(axis=1)
-        if not np.any(keep):
-            return total
-        if np.count_nonzero(keep) > _MAX_INTERVALS:
-            return total + float(contrib[keep].sum())
-        arc, ta, wd, live = arc[keep], ta[keep], 0.5 * wd[keep], live[keep]
-        arc = np.concatenate([arc, arc])
-        ta = np.concatenate([ta, ta + wd])
-        wd = np.concatenate([wd, wd])
-        live = np.concatenate([live, live])
-    # depth exhausted: the last level's bounds (each interval at most its parent's bound)
-    lam_a = np.einsum("nij,nj->ni", expm_batch(AT[arc] * ta[:, None, None]), lam_end[arc])
-    f = sign[arc] * (lam_a @ D)
-    lip = (2.0 * rates[arc] * crange * wd)[:, None]
-    part = wd[:, None] * np.maximum(0.0, -(f - lip - eps)) * span
-    return total + float(part[live].sum())
+    return float(arc_violation(AT, sign, rates, np.ascontiguousarray(lam_end, dtype=float),
+                               g.incidence, span, np.diff(np.asarray(times, dtype=float)),
+                               float(crange)))
 
 
 def _certify_control(game: SwarmGame, c: np.ndarray, x0: np.ndarray, times: np.ndarray,
@@ -237,6 +196,8 @@ def _certify_control(game: SwarmGame, c: np.ndarray, x0: np.ndarray, times: np.n
     ``lam(0) . x0 + margin`` bounds ``c . x(T)`` over all admissible controls; the margin
     is small only when ``u`` is (nearly) the extremal control for ``c``. ``u`` must be
     bang-bang (each rate at ``u_min`` or ``u_max``); otherwise the bound is ``inf``.
+    The costates at the arcs' ends are exact products of matrix exponentials
+    (:func:`swarmocp._compiled.bound.costates`).
     """
     c = np.asarray(c, dtype=float)
     g = game.graph
@@ -246,15 +207,11 @@ def _certify_control(game: SwarmGame, c: np.ndarray, x0: np.ndarray, times: np.n
                             n_arcs=int(np.diff(times).size))
     crange = float(c.max() - c.min())
     xT = final_state(game, times, u, x0)
-    h = np.diff(times)
+    h = np.diff(np.asarray(times, dtype=float))
     K = h.size
-    lam_end = np.empty((K, c.size))
-    lam = c.copy()
-    P = expm_batch(np.stack([game.graph.generator(u[k]).T * h[k] for k in range(K)]))
-    for k in range(K - 1, -1, -1):
-        lam_end[k] = lam
-        lam = P[k] @ lam
-    margin = _arc_violation(game, times, u, lam_end, crange)
+    AT, rates = _arc_arrays(game, u)
+    lam_end, lam = costates(AT, h, np.ascontiguousarray(c))
+    margin = _arc_violation(game, times, u, lam_end, crange, AT=AT, rates=rates)
     value = float(c @ xT)
     upper = (max(float(lam @ x0) + margin, value)
              + ROUNDING_MARGIN * (float(np.abs(c).sum()) + 1.0) * (1 + K))
