@@ -105,3 +105,22 @@ def test_expm_kernels_match_scipy():
         v = rng.normal(size=M)
         np.testing.assert_allclose(cflows.expm_apply(A[0], v, 0.7), expm(0.7 * A[0]) @ v,
                                    rtol=1e-12, atol=1e-12)
+
+
+def test_kernel_cache_is_emptied_when_the_sources_change(tmp_path, monkeypatch):
+    """A stale cache (sources changed since it was written) is removed before any kernel
+    loads from it; an unchanged one is kept."""
+    from swarmocp._compiled import _jit
+
+    monkeypatch.setattr(_jit, "cache_dirs", lambda: [tmp_path])
+    (tmp_path / "sweep.extremal_arcs-1.py311.nbi").write_bytes(b"stale")
+    (tmp_path / "sweep.extremal_arcs-1.py311.1.nbc").write_bytes(b"stale")
+    _jit.check_cache()  # no stamp: the cache is not known to match the sources
+    assert not list(tmp_path.glob("*.nb*"))
+    assert (tmp_path / "swarmocp-kernels.stamp").read_text() == _jit.sources_digest()
+    (tmp_path / "flows.expm-1.py311.nbi").write_bytes(b"fresh")
+    _jit.check_cache()  # stamp matches: kept
+    assert (tmp_path / "flows.expm-1.py311.nbi").exists()
+    (tmp_path / "swarmocp-kernels.stamp").write_text("another version")
+    _jit.check_cache()
+    assert not (tmp_path / "flows.expm-1.py311.nbi").exists()
