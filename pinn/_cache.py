@@ -1,4 +1,4 @@
-"""The recipe's ground-truth cache: one certified pool per game, reused by content.
+"""The recipe's ground-truth cache: certified pools of a game, reused by content.
 
 An entry is a dataset file written by :func:`swarmocp.dataset.generate_dataset`
 under ``CACHE/pools/<name>-<key>.h5``. The key hashes everything that defines
@@ -8,6 +8,13 @@ version, the swarmocp version and :data:`CACHE_VERSION`. The number is not in
 the key because the ``dirichlet`` sampler makes sample ``i`` depend only on
 ``(seed, i)``: an entry with at least ``n`` samples serves any request for
 ``n`` (its first ``n`` are used) and a larger request extends it in place.
+
+A recipe (:func:`pinn.train_recipe`) asks for two entries per game: its
+evaluation pool (seed ``pool_seed``, the recipe's solver options) and its
+training pool (another seed, the options with ``prove=False`` unless the recipe
+says ``train_prove``). Since the options are in the key (and compared with the
+entry's stored options before use), a proved and a searched entry never share
+a key, and an entry is never reused for the other kind.
 
 Safety:
 
@@ -136,12 +143,13 @@ def _wait_lock(entry: Path, log: Any) -> tuple[Any, float]:
 def ground_truth_pool(game: Any, n: int, *, seed: int = 0, grid_intervals: int = 100,
                       options: dict[str, Any] | None = None, cache_dir: str | Path | None = None,
                       workers: int | None = None, progress: bool | None = None,
-                      log: Any = None) -> PoolInfo:
+                      log: Any = None, label: str = "") -> PoolInfo:
     """A verified cache entry with at least ``n`` certified-or-not samples of ``game``.
 
     Generated with :func:`swarmocp.dataset.generate_dataset` (parallel over
     ``workers`` processes, resumable) if missing, extended if too small, and
     rebuilt if corrupt. Returns a :class:`PoolInfo`; ``info["path"]`` is the file.
+    ``label`` (e.g. which blocks the entry serves) ends the log lines.
     """
     from swarmocp.dataset import generate_dataset
     from swarmocp.dataset.format import read_meta
@@ -158,6 +166,7 @@ def ground_truth_pool(game: Any, n: int, *, seed: int = 0, grid_intervals: int =
     ident = _identity(game, seed, grid_intervals, options or {})
     key = hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()
     entry = pools / f"{_slug(game.name)}-{key[:20]}.h5"
+    tail = f" ({label})" if label else ""
     digest = entry.with_name(entry.name + ".sha256")
     info = PoolInfo(path=entry, key=key, reused=False, rebuilt=None, extended_from=None)
     t0, c0 = time.perf_counter(), _cpu()
@@ -167,7 +176,7 @@ def ground_truth_pool(game: Any, n: int, *, seed: int = 0, grid_intervals: int =
         if why is None:
             info.update(reused=True, n=int(read_meta(entry)["n"]))
             log(f"ground truth: reusing the cached pool {entry} ({info['n']} samples, "
-                f"{n} used)")
+                f"{n} used){tail}")
         else:
             has_digest = digest.exists()
             if has_digest and why.startswith("holds "):  # verified, only too small
@@ -177,9 +186,9 @@ def ground_truth_pool(game: Any, n: int, *, seed: int = 0, grid_intervals: int =
                 log(f"ground truth: cached pool {entry} is not usable ({why}); rebuilding it")
                 _remove(entry)
             elif entry.exists():
-                log(f"ground truth: resuming the unfinished pool {entry}")
+                log(f"ground truth: resuming the unfinished pool {entry}{tail}")
             digest.unlink(missing_ok=True)  # the file changes from here on
-            log(f"ground truth: solving {n} states of {game.name!r} into {entry}")
+            log(f"ground truth: solving {n} states of {game.name!r} into {entry}{tail}")
             kw = dict(n=n, seed=seed, sampler=SAMPLER, workers=workers,
                       options=ident["options"], grid_intervals=grid_intervals,
                       progress=progress)

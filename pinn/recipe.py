@@ -4,12 +4,24 @@
 by one rule (docs/pinn.md, "The default recipe", with the measurements
 behind it); :func:`train_recipe` runs it:
 
-1. **Ground truth**: one certified pool of ``n_test + n_validation + n_train``
-   states per game (:func:`pinn._cache.ground_truth_pool`: the project's
-   solver via :func:`swarmocp.dataset.generate_dataset`, parallel, resumable,
-   cached by content). The pool is split by index into three disjoint blocks:
-   held-out states ``[0, n_test)``, validation states ``[n_test, n_test +
-   n_validation)``, training trajectories after them.
+1. **Ground truth**: two certified pools per game, each a cache entry
+   (:func:`pinn._cache.ground_truth_pool`: the project's solver via
+   :func:`swarmocp.dataset.generate_dataset`, parallel, resumable, cached by
+   content, the solver options in the key):
+
+   * the **evaluation pool**, ``n_test + n_validation`` states of seed
+     ``pool_seed`` solved with the recipe's ``solver_options`` as given: the
+     strongest certificate available (``proved`` where the solver proves, by
+     default ``M <= 4`` and ``alpha <= 1``; ``searched`` elsewhere). Held-out
+     states are its rows ``[0, n_test)``, validation states ``[n_test, n_test +
+     n_validation)``;
+   * the **training pool**, ``n_train`` states of seed :attr:`Recipe.train_pool_seed`
+     solved with the same options and ``prove=False`` (``searched``
+     certificates, about half the solve time of a proved one on four regions);
+     ``train_prove=True`` keeps the options unchanged (proved training data).
+
+   Which certificate each block actually holds is counted from the datasets,
+   logged and recorded (:attr:`RecipeResult.pool`).
 2. **Training**: the hybrid HJI + data loss (values, own costates and
    switching functions of the training trajectories), once per seed, seeds in
    parallel processes where there are cores.
@@ -39,31 +51,43 @@ from .data import supervision_from_dataset
 from .select import train_best_of, validation_score, validation_states
 from .train import train
 
-__all__ = ["RECIPES", "Recipe", "RecipeResult", "default_recipe", "train_recipe"]
+__all__ = ["RECIPES", "TRAIN_SEED_OFFSET", "Recipe", "RecipeResult", "default_recipe",
+           "train_recipe"]
 
 RECIPES = ("default",)
+#: The training pool's seed is ``pool_seed + TRAIN_SEED_OFFSET``; ``pool_seed`` is below it,
+#: so no recipe's evaluation seed is any recipe's training seed.
+TRAIN_SEED_OFFSET = 2**31
 
 
 @dataclass(frozen=True, kw_only=True)
 class Recipe:
-    """Everything a recipe run does: the PINN config, the pool and its split, the seeds.
+    """Everything a recipe run does: the PINN config, the pools and their blocks, the seeds.
 
     Attributes
     ----------
     config : PINNConfig
         The training settings (``seed`` is replaced by each of ``seeds``).
     n_train, n_validation, n_test : int
-        Pool blocks: training trajectories (0: HJI loss only), validation
-        states for the choice among seeds (0: no choice, the first seed is
-        kept), held-out states for the final accuracy (>= 1).
+        Ground-truth blocks: training trajectories (0: HJI loss only, no
+        training pool), validation states for the choice among seeds (0: no
+        choice, the first seed is kept), held-out states for the final
+        accuracy (>= 1).
     seeds : tuple of int
         Training seeds (distinct, >= 0).
     pool_seed : int
-        Sampling seed of the pool's initial states.
+        Sampling seed of the evaluation pool's initial states, in ``[0, 2**31)``
+        (the training pool's is :attr:`train_pool_seed`).
     grid_intervals : int
         Time grid of the stored trajectories.
     solver_options : dict
-        Options of :func:`swarmocp.solve_open_loop` (default: its defaults).
+        Options of :func:`swarmocp.solve_open_loop` (default: its defaults), used
+        as given for the held-out and validation blocks.
+    train_prove : bool, default False
+        Whether the training block's certificates are as strong as the
+        evaluation blocks' (the same ``solver_options``). False: the training
+        pool is solved with ``prove=False`` (``searched`` certificates, about
+        half the solve time where the solver would prove).
     name : str
         Which recipe (``"default"``, or ``"custom"`` after changes).
     rule : str
@@ -78,6 +102,7 @@ class Recipe:
     pool_seed: int = 0
     grid_intervals: int = 100
     solver_options: dict[str, Any] = field(default_factory=dict)
+    train_prove: bool = False
     name: str = "default"
     rule: str = ""
 
@@ -94,25 +119,65 @@ class Recipe:
                 or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds)):
             raise ValueError(f"`seeds` must be a non-empty tuple of distinct integers >= 0; got "
                              f"{seeds!r}")
+        if self.pool_seed >= TRAIN_SEED_OFFSET:
+            raise ValueError(f"`pool_seed` must be below 2**31 (the training pool's seeds start "
+                             f"there); got {self.pool_seed!r}")
         if not isinstance(self.solver_options, dict):
             raise ValueError(f"`solver_options` must be a dict; got {self.solver_options!r}")
+        if not isinstance(self.train_prove, bool):
+            raise ValueError(f"`train_prove` must be True or False; got {self.train_prove!r}")
 
     @property
     def n_pool(self) -> int:
-        """Samples of the ground-truth pool: held-out + validation + training."""
+        """Ground-truth states in all: held-out + validation + training."""
         return self.n_test + self.n_validation + self.n_train
 
     @property
+    def n_evaluation(self) -> int:
+        """States of the evaluation pool: held-out + validation."""
+        return self.n_test + self.n_validation
+
+    @property
     def test_samples(self) -> range:
+        """Rows of the evaluation pool that are the held-out block."""
         return range(0, self.n_test)
 
     @property
     def validation_samples(self) -> range:
-        return range(self.n_test, self.n_test + self.n_validation)
+        """Rows of the evaluation pool that are the validation block."""
+        return range(self.n_test, self.n_evaluation)
 
     @property
     def train_samples(self) -> range:
-        return range(self.n_test + self.n_validation, self.n_pool)
+        """Rows of the training pool that are the training block (all of it).
+
+        A single user-given dataset (``train_recipe(pool=PATH)``) holds the
+        training block after the evaluation blocks instead:
+        ``range(n_evaluation, n_pool)``.
+        """
+        return range(0, self.n_train)
+
+    @property
+    def train_pool_seed(self) -> int:
+        """Sampling seed of the training pool: ``pool_seed + 2**31``.
+
+        A derived seed rather than the evaluation seed's stream continued:
+        :func:`swarmocp.dataset.generate_dataset` solves every state of a seed
+        from sample 0, so a same-seed training pool would solve the
+        ``n_evaluation`` evaluation states again (searched) just to skip them,
+        1500 extra solves per game by default. Dirichlet states of different
+        seeds are distinct (a continuous distribution; :func:`train_recipe`
+        checks it), and since ``pool_seed < 2**31`` no recipe's evaluation pool
+        is another recipe's training pool.
+        """
+        return self.pool_seed + TRAIN_SEED_OFFSET
+
+    @property
+    def train_solver_options(self) -> dict[str, Any]:
+        """Solver options of the training pool: ``solver_options``, with ``prove=False``
+        unless ``train_prove``."""
+        return dict(self.solver_options) if self.train_prove else {**self.solver_options,
+                                                                    "prove": False}
 
     def replace(self, **changes: Any) -> Recipe:
         """A copy with fields changed (``config`` may be a dict of config changes)."""
@@ -129,13 +194,16 @@ class Recipe:
         return d
 
     def describe(self) -> str:
-        """One line: which recipe, the network and schedule, and the pool."""
+        """One line: which recipe, the network and schedule, and the pools."""
         c = self.config
+        train = (f"training pool of {self.n_train} states ("
+                 f"{'proved where provable' if self.train_prove else 'searched'} certificates)"
+                 if self.n_train else "no training pool")
         return (f"recipe {self.name!r}: {c.width}x{c.depth} tanh, {c.steps} Adam steps"
                 f"{f' + {c.lbfgs_steps} L-BFGS' if c.lbfgs_steps else ''}, seeds "
-                f"{','.join(map(str, self.seeds))}; ground truth pool of {self.n_pool} states "
-                f"(train {self.n_train}, validation {self.n_validation}, held-out "
-                f"{self.n_test})")
+                f"{','.join(map(str, self.seeds))}; ground truth {self.n_pool} states: "
+                f"evaluation pool of {self.n_evaluation} (validation {self.n_validation}, "
+                f"held-out {self.n_test}; proved where provable), {train}")
 
 
 def default_recipe(game: Any) -> Recipe:
@@ -202,7 +270,16 @@ class RecipeResult:
     scores : list of dict
         Each seed's validation score (empty without a choice).
     pool : dict
-        What the ground-truth cache did (path, key, reused, rebuilt, ...).
+        The ground truth used: ``path`` (the evaluation pool's file: its first
+        ``n_test`` rows are the held-out states), ``evaluation`` and
+        ``training`` (each pool's file, ``seed``, solver ``options``, the
+        ``blocks`` it serves as ``{name: [first_row, stop]}``, and what the
+        cache did: ``key``, ``reused``, ``rebuilt``, ...; ``training`` is None
+        without training trajectories), and ``certificates``: per block
+        (``"held-out"``, ``"validation"``, ``"training"``) the count of each
+        certificate kind stored for its solved samples, e.g. ``{"proved": 1000}``
+        (``"none"``: no certified equilibrium; ``"unsolved"``: not yet solved, in
+        an unfinished given pool).
     stages : dict
         Stage name -> ``{"wall_s", "cpu_s"}`` (CPU of this process and its workers).
     """
@@ -242,8 +319,16 @@ class RecipeResult:
                 "heldout_mean_gap": self.heldout_gap.tolist(),
                 "heldout_stderr": self.heldout_stderr.tolist(), "n_heldout": self.n_heldout,
                 "scores": self.scores, "stages": self.stages, "wall_s": self.wall_s,
-                "cpu_s": self.cpu_s,
-                "pool": {k: (str(v) if isinstance(v, Path) else v) for k, v in self.pool.items()}}
+                "cpu_s": self.cpu_s, "pool": _plain(self.pool)}
+
+
+def _plain(v: Any) -> Any:
+    """``v`` with paths as strings, for JSON."""
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_plain(x) for x in v]
+    return str(v) if isinstance(v, Path) else v
 
 
 class _Stage:
@@ -259,11 +344,87 @@ class _Stage:
                                   "cpu_s": _cpu() - self.c}
 
 
+def _certificates(ds: Any, rows: range) -> dict[str, int]:
+    """Count of each certificate kind stored for the samples ``rows`` of ``ds``."""
+    rows = range(rows.start, min(rows.stop, ds.n))
+    out: dict[str, int] = {}
+    for i in rows:
+        c = str(ds.certificate[i]) if ds.done[i] else "unsolved"
+        out[c] = out.get(c, 0) + 1
+    return dict(sorted(out.items()))
+
+
+def _kinds(counts: dict[str, int]) -> str:
+    return ", ".join(f"{v} {k}" for k, v in counts.items()) or "no samples"
+
+
+def _state_keys(ds: Any, rows: range) -> set[bytes]:
+    rows = range(rows.start, min(rows.stop, ds.n))
+    return {ds.x1_0[i].tobytes() + ds.x2_0[i].tobytes() for i in rows}
+
+
+def _given_pool(game: Any, path: str | Path, *, seed: int | None, role: str
+                ) -> dict[str, Any]:
+    """A user-given dataset of ``game`` (``seed``: the Dirichlet seed it must have)."""
+    from swarmocp.dataset.format import read_meta
+
+    meta = read_meta(path)
+    if meta.get("game_toml") != game.to_toml() or (seed is not None and (
+            int(meta.get("seed", -1)) != seed or meta.get("sampler") != "dirichlet")):
+        want = "dataset" if seed is None else f"dirichlet dataset with seed {seed}"
+        raise ValueError(f"{role} pool {str(path)!r} is not a {want} of game {game.name!r}")
+    return {"path": Path(path), "reused": True, "external": True, "n": int(meta.get("n", 0)),
+            "seed": meta.get("seed"), "sampler": meta.get("sampler"),
+            "options": meta.get("options")}
+
+
+def _ground_truth(game: Any, recipe: Recipe, pool: Any, *, cache_dir: Any, workers: int,
+                  progress: bool | None, log: Any) -> tuple[dict[str, Any], dict[str, Any] | None,
+                                                             range]:
+    """The evaluation pool's info, the training pool's (None without one) and its rows."""
+    n_eval, n_train = recipe.n_evaluation, recipe.n_train
+    if pool is None:
+        label = "evaluation pool: held-out + validation, the recipe's solver options"
+        ev = ground_truth_pool(game, n_eval, seed=recipe.pool_seed,
+                               grid_intervals=recipe.grid_intervals,
+                               options=recipe.solver_options, cache_dir=cache_dir,
+                               workers=workers, progress=progress, log=log,
+                               label=label)
+        ev.update(seed=recipe.pool_seed, options=dict(recipe.solver_options))
+        tr = None
+        if n_train:
+            kind = ("the evaluation options" if recipe.train_prove
+                    else "searched certificates, prove=False")
+            tr = ground_truth_pool(game, n_train, seed=recipe.train_pool_seed,
+                                   grid_intervals=recipe.grid_intervals,
+                                   options=recipe.train_solver_options, cache_dir=cache_dir,
+                                   workers=workers, progress=progress, log=log,
+                                   label=f"training pool: {kind}")
+            tr.update(seed=recipe.train_pool_seed, options=recipe.train_solver_options)
+        return dict(ev), (dict(tr) if tr is not None else None), recipe.train_samples
+    if isinstance(pool, str | Path):
+        ev = _given_pool(game, pool, seed=recipe.pool_seed, role="the given")
+        log(f"ground truth: using the given pool {pool} for every block (held-out, validation, "
+            f"then training rows; its certificates as solved, train_prove does not apply)")
+        rows = range(n_eval, recipe.n_pool)
+        return ev, (dict(ev) if n_train else None), rows
+    if isinstance(pool, tuple | list) and len(pool) == 2 and all(
+            isinstance(p, str | Path) for p in pool):
+        ev = _given_pool(game, pool[0], seed=recipe.pool_seed, role="the given evaluation")
+        tr = _given_pool(game, pool[1], seed=None, role="the given training")
+        log(f"ground truth: using the given pools {pool[0]} (held-out, validation) and "
+            f"{pool[1]} (training; its certificates as solved)")
+        return ev, (tr if n_train else None), recipe.train_samples
+    raise ValueError(f"`pool` must be a dataset path or a pair of them (evaluation, training); "
+                     f"got {pool!r}")
+
+
 def train_recipe(game: Any, recipe: Recipe | None = None, *,
                  cache_dir: str | Path | None = None, workers: int | None = None,
                  checkpoint: str | Path | None = None, resume: bool = False,
                  progress: bool | None = None, log: Any = None,
-                 pool: str | Path | None = None) -> RecipeResult:
+                 pool: str | Path | tuple[str | Path, str | Path] | None = None
+                 ) -> RecipeResult:
     """Run ``recipe`` (default: :func:`default_recipe`) on ``game``.
 
     Parameters
@@ -277,11 +438,24 @@ def train_recipe(game: Any, recipe: Recipe | None = None, *,
         ``BASE.seedS.pt``); with ``resume`` finished seeds are reused.
     log : callable, optional
         Receives one-line progress messages (default: stderr).
-    pool : path, optional
-        Use this dataset of ``game`` as the pool instead of the cache (it may
-        be unfinished: only its finished certified samples of each block count;
-        it must hold the recipe's ``pool_seed`` states, i.e. be made with
-        ``swarmocp dataset --seed POOL_SEED``).
+    pool : path or (path, path), optional
+        Use given datasets of ``game`` instead of the cache (they may be
+        unfinished: only the finished certified samples of each block count;
+        their certificates are whatever they were solved with, counted in
+        :attr:`RecipeResult.pool`, and ``train_prove`` does not apply).
+        One path: a single dataset holds every block, as before the two pools:
+        held-out rows ``[0, n_test)``, validation rows, then training rows
+        ``[n_evaluation, n_pool)``; it must hold the recipe's ``pool_seed``
+        states (``swarmocp dataset --seed POOL_SEED``). A pair: the evaluation
+        pool (seed ``pool_seed``, held-out then validation rows) and the training
+        pool (any dataset of the game; its first ``n_train`` rows), whose states
+        must not be evaluation states.
+
+    Raises
+    ------
+    ValueError
+        Bad arguments, a given pool of another game or seed, or a training block
+        that shares states with the evaluation blocks.
     """
     from swarmocp._torch import available_cores
 
@@ -295,27 +469,33 @@ def train_recipe(game: Any, recipe: Recipe | None = None, *,
     from swarmocp.dataset import load_dataset
 
     with _Stage(stages, "ground truth"):
-        if pool is None:
-            info = ground_truth_pool(game, recipe.n_pool, seed=recipe.pool_seed,
-                                     grid_intervals=recipe.grid_intervals,
-                                     options=recipe.solver_options, cache_dir=cache_dir,
-                                     workers=cores, progress=progress, log=log)
-        else:
-            from swarmocp.dataset.format import read_meta
-
-            meta = read_meta(pool)
-            if meta.get("game_toml") != game.to_toml() or int(meta.get("seed", -1)) != (
-                    recipe.pool_seed) or meta.get("sampler") != "dirichlet":
-                raise ValueError(f"pool {str(pool)!r} is not a dirichlet dataset of game "
-                                 f"{game.name!r} with seed {recipe.pool_seed}")
-            info = {"path": Path(pool), "reused": True, "external": True,
-                    "n": int(meta.get("n", 0))}
-            log(f"ground truth: using the given pool {pool}")
+        ev, tr, train_rows = _ground_truth(game, recipe, pool, cache_dir=cache_dir,
+                                           workers=cores, progress=progress, log=log)
     with _Stage(stages, "load"):
-        ds = load_dataset(info["path"])
-        data = (supervision_from_dataset(ds, game, samples=recipe.train_samples)
-                if recipe.n_train else None)
+        ds = load_dataset(ev["path"])
+        ds_train = None
+        if tr is not None:
+            ds_train = ds if Path(tr["path"]) == Path(ev["path"]) else load_dataset(tr["path"])
+        ev["blocks"] = {"held-out": [0, recipe.n_test],
+                        "validation": [recipe.n_test, recipe.n_evaluation]}
+        certs = {"held-out": _certificates(ds, recipe.test_samples),
+                 "validation": _certificates(ds, recipe.validation_samples)}
+        if ds_train is not None and tr is not None:
+            tr["blocks"] = {"training": [train_rows.start, train_rows.stop]}
+            certs["training"] = _certificates(ds_train, train_rows)
+            shared = _state_keys(ds_train, train_rows) & _state_keys(
+                ds, range(0, recipe.n_evaluation))
+            if shared:
+                raise ValueError(f"the training pool {str(tr['path'])!r} shares {len(shared)} "
+                                 f"states with the evaluation pool {str(ev['path'])!r}; the "
+                                 "blocks must be disjoint")
+        log(f"ground truth certificates: held-out {_kinds(certs['held-out'])}; validation "
+            f"{_kinds(certs['validation'])}; training "
+            f"{_kinds(certs['training']) if 'training' in certs else 'none (no trajectories)'}")
+        data = (supervision_from_dataset(ds_train, game, samples=train_rows)
+                if ds_train is not None else None)
         xt, yt, vt = validation_states(ds, game, samples=recipe.test_samples)
+    info = {"path": ev["path"], "evaluation": ev, "training": tr, "certificates": certs}
     choose = recipe.n_validation > 0 and len(recipe.seeds) > 1
     scores: list[dict[str, Any]] = []
     if choose:
@@ -343,4 +523,4 @@ def train_recipe(game: Any, recipe: Recipe | None = None, *,
     se = np.where(np.isfinite(se), se, math.nan)
     return RecipeResult(model=model, recipe=recipe, seed=int(seed), heldout_gap=np.asarray(gap),
                         heldout_stderr=np.asarray(se), n_heldout=int(xt.shape[0]),
-                        scores=scores, pool=dict(info), stages=stages)
+                        scores=scores, pool=info, stages=stages)

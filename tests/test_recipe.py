@@ -36,10 +36,15 @@ def test_rule_sizes_follow_the_graph():
     assert (line.config.steps, line.n_train, line.config.lbfgs_steps) == (12_000, 600, 0)
     assert (star.n_train, grid.n_train) == (400, 200)
     for r in (r2, r4, r10, line):
-        assert r.n_test >= 1000 and r.seeds == (0, 1)
-        # the three blocks of the pool are disjoint and cover it
-        blocks = [set(r.test_samples), set(r.validation_samples), set(r.train_samples)]
-        assert sum(len(b) for b in blocks) == r.n_pool == len(set().union(*blocks))
+        assert r.n_test >= 1000 and r.seeds == (0, 1) and r.train_prove is False
+        # held-out and validation blocks are disjoint and cover the evaluation pool; the
+        # training block is all of the training pool (another seed)
+        ev = [set(r.test_samples), set(r.validation_samples)]
+        assert not ev[0] & ev[1] and ev[0] | ev[1] == set(range(r.n_evaluation))
+        assert r.train_samples == range(r.n_train) and r.n_pool == r.n_evaluation + r.n_train
+        assert r.train_pool_seed == r.pool_seed + 2**31
+        assert r.train_solver_options == {"prove": False}
+        assert r.replace(train_prove=True).train_solver_options == {}
 
 
 def test_recipe_fields_are_validated():
@@ -50,7 +55,13 @@ def test_recipe_fields_are_validated():
         base.replace(seeds=(1, 1))
     with pytest.raises(ValueError, match="`config` must be a PINNConfig"):
         Recipe(config={}, n_train=0, n_validation=0, n_test=1)
+    with pytest.raises(ValueError, match="`train_prove` must be True or False; got 1"):
+        base.replace(train_prove=1)
+    with pytest.raises(ValueError, match="`pool_seed` must be below 2\\*\\*31"):
+        base.replace(pool_seed=2**31)
     assert base.replace(n_test=5).name == "custom"
+    assert base.to_dict()["train_prove"] is False
+    assert base.replace(train_prove=True).to_dict()["train_prove"] is True
 
 
 def test_default_cache_dir(monkeypatch, tmp_path):
@@ -77,6 +88,8 @@ def test_key_changes_with_every_defining_input():
     assert cache_key(TWO, seed=1) != key
     assert cache_key(TWO, seed=0, grid_intervals=50) != key
     assert cache_key(TWO, seed=0, options={"pmp_max_iter": 7}) != key
+    # a searched-only pool never shares a proved pool's entry
+    assert cache_key(TWO, seed=0, options={"prove": False}) != key
 
 
 def test_second_run_reuses_and_says_so(tmp_path):
@@ -163,6 +176,115 @@ def test_concurrent_runs_share_one_entry(tmp_path):
     assert _pool(tmp_path)[0]["reused"]
 
 
+def _tiny(**changes):
+    """Two states per block, one seed, 20 steps: the ground truth is what these tests see."""
+    base = dict(n_train=2, n_validation=2, n_test=2, seeds=(0,),
+                config=dict(steps=20, log_every=10))
+    return default_recipe(TWO).replace(**{**base, **changes})
+
+
+def _run(tmp_path, recipe, **kw):
+    msgs: list[str] = []
+    res = train_recipe(TWO, recipe, cache_dir=tmp_path, workers=1, progress=False,
+                       log=msgs.append, **kw)
+    return res, "\n".join(msgs)
+
+
+def _stored(path):
+    from swarmocp.dataset import load_dataset
+
+    ds = load_dataset(path)
+    return ds, list(ds.certificate)
+
+
+def test_evaluation_blocks_proved_training_block_searched(tmp_path):
+    res, log = _run(tmp_path, _tiny())
+    ev, tr = res.pool["evaluation"], res.pool["training"]
+    assert res.pool["path"] == ev["path"] != tr["path"]
+    # what the files store, not only what the record says
+    ds_ev, certs_ev = _stored(ev["path"])
+    ds_tr, certs_tr = _stored(tr["path"])
+    assert ds_ev.n == 4 and certs_ev == ["proved"] * 4 and ds_ev.meta["options"] == {}
+    assert ds_tr.n == 2 and certs_tr == ["searched"] * 2
+    assert ds_tr.meta["options"] == {"prove": False}
+    assert (ds_ev.meta["seed"], ds_tr.meta["seed"]) == (0, 2**31)
+    assert res.pool["certificates"] == {"held-out": {"proved": 2}, "validation": {"proved": 2},
+                                        "training": {"searched": 2}}
+    assert ev["blocks"] == {"held-out": [0, 2], "validation": [2, 4]}
+    assert tr["blocks"] == {"training": [0, 2]}
+    assert ("ground truth certificates: held-out 2 proved; validation 2 proved; training "
+            "2 searched") in log
+    assert "(training pool: searched certificates, prove=False)" in log
+    # the two entries have different keys; the record is plain JSON
+    assert ev["key"] != tr["key"]
+    import json
+
+    d = json.loads(json.dumps(res.to_dict()))
+    assert d["pool"]["certificates"]["training"] == {"searched": 2}
+    assert d["pool"]["training"]["path"] == str(tr["path"])
+    assert d["recipe"]["train_prove"] is False
+
+
+def test_train_prove_gives_proved_everywhere(tmp_path):
+    searched, _ = _run(tmp_path, _tiny())
+    res, log = _run(tmp_path, _tiny(train_prove=True))
+    assert res.pool["certificates"] == {"held-out": {"proved": 2}, "validation": {"proved": 2},
+                                        "training": {"proved": 2}}
+    assert _stored(res.pool["training"]["path"])[1] == ["proved"] * 2
+    assert "training 2 proved" in log
+    # the evaluation entry is shared, the training entries are not (options in the key)
+    assert res.pool["evaluation"]["reused"]
+    assert res.pool["evaluation"]["key"] == searched.pool["evaluation"]["key"]
+    assert not res.pool["training"]["reused"]
+    assert res.pool["training"]["key"] != searched.pool["training"]["key"]
+    assert res.pool["training"]["path"] != searched.pool["training"]["path"]
+    # same training states, only their certificates differ
+    a, b = _stored(searched.pool["training"]["path"])[0], _stored(res.pool["training"]["path"])[0]
+    np.testing.assert_array_equal(a.x1_0, b.x1_0)
+
+
+def test_pools_are_disjoint_and_a_rerun_reuses_both(tmp_path):
+    res, log = _run(tmp_path, _tiny(n_train=5))
+    ds_ev = _stored(res.pool["evaluation"]["path"])[0]
+    ds_tr = _stored(res.pool["training"]["path"])[0]
+    ev = {tuple(np.r_[a, b]) for a, b in zip(ds_ev.x1_0, ds_ev.x2_0, strict=True)}
+    tr = {tuple(np.r_[a, b]) for a, b in zip(ds_tr.x1_0, ds_tr.x2_0, strict=True)}
+    assert len(ev) == 4 and len(tr) == 5 and not ev & tr
+    assert log.count("ground truth: solving") == 2
+    paths = [res.pool[k]["path"] for k in ("evaluation", "training")]
+    stamps = [p.stat().st_mtime_ns for p in paths]
+    again, log2 = _run(tmp_path, _tiny(n_train=5))
+    assert again.pool["evaluation"]["reused"] and again.pool["training"]["reused"]
+    assert log2.count("reusing the cached pool") == 2 and "solving" not in log2
+    assert [again.pool[k]["path"] for k in ("evaluation", "training")] == paths
+    assert [p.stat().st_mtime_ns for p in paths] == stamps
+
+
+def test_given_pools(tmp_path):
+    from swarmocp.dataset import generate_dataset
+
+    one = tmp_path / "one.h5"  # a single dataset: every block, split by index as before
+    generate_dataset(TWO, one, n=6, seed=0, workers=1, progress=False)
+    res, log = _run(tmp_path / "cache", _tiny(), pool=one)
+    assert res.pool["path"] == one and res.pool["training"]["path"] == one
+    assert res.pool["training"]["blocks"] == {"training": [4, 6]}
+    assert res.pool["certificates"]["training"] == {"proved": 2}  # as solved
+    assert "for every block" in log and not (tmp_path / "cache" / "pools").exists()
+    # a pair: evaluation pool, then a training pool of other states
+    other = tmp_path / "train.h5"
+    generate_dataset(TWO, other, n=3, seed=5, workers=1, progress=False,
+                     options={"prove": False})
+    res, _ = _run(tmp_path / "cache", _tiny(), pool=(one, other))
+    assert res.pool["training"]["path"] == other
+    assert res.pool["certificates"] == {"held-out": {"proved": 2}, "validation": {"proved": 2},
+                                        "training": {"searched": 2}}
+    # a training pool that holds evaluation states is refused
+    with pytest.raises(ValueError, match="shares 2 states with the evaluation pool"):
+        _run(tmp_path / "cache", _tiny(), pool=(one, one))
+    with pytest.raises(ValueError, match="with seed 3 of game"):
+        _run(tmp_path / "cache", _tiny(pool_seed=3), pool=one)
+
+
 def test_train_recipe_end_to_end_and_cli(tmp_path, monkeypatch, capsys):
     tiny = default_recipe(TWO).replace(n_train=2, n_validation=2, n_test=2,
                                        config=dict(steps=20, log_every=10))
@@ -171,12 +293,10 @@ def test_train_recipe_end_to_end_and_cli(tmp_path, monkeypatch, capsys):
     assert res.n_heldout == 2 and res.seed in (0, 1) and len(res.scores) == 2
     assert set(res.stages) == {"ground truth", "load", "train+select", "held-out"}
     assert "on 2 held-out certified states" in res.accuracy_line()
-    # the supervision is the training block only: samples 4, 5 of the 6-state pool
-    from pinn import supervision_from_dataset
+    # the evaluation pool holds the held-out and validation states only (4 samples)
+    from swarmocp.dataset import load_dataset
 
-    sup = supervision_from_dataset(res.pool["path"], TWO, samples=tiny.train_samples)
-    full = supervision_from_dataset(res.pool["path"], TWO)
-    assert 0 < len(sup) < len(full)
+    assert load_dataset(res.pool["path"]).n == 4 and res.pool["training"]["n"] == 2
 
     import pinn.recipe
     from swarmocp.cli import main
