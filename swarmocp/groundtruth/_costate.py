@@ -47,7 +47,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._pwc import compress, expm_batch
+from .._compiled.grid import grid_final_states, grid_flows, grid_forward, grid_sweep
+from .._pwc import compress
 from ..game import SwarmGame
 from ._sweep import extremal_control, final_state
 
@@ -124,9 +125,11 @@ BANK_STEPS = 32
 #: Steps of the batched fixed-point stage (at least; more where the rates need them).
 GRID_STEPS = 64
 
-#: Memory cap of the step flows a :class:`StepGrid` keeps between calls (bytes, per grid;
-#: emptied at the start of a sweep when reached: a recomputed flow is identical).
-GRID_BYTES = 64 * 2 ** 20
+
+def _plain(a: np.ndarray, dtype: type = float) -> np.ndarray:
+    """``a`` as a C-contiguous, writeable array of ``dtype`` (the kernels' one signature; a
+    read-only array would compile another)."""
+    return np.require(a, dtype=dtype, requirements=("C", "W"))
 
 
 class StepGrid:
@@ -134,10 +137,16 @@ class StepGrid:
 
     Backward from ``lam(T) = c``, each of ``n`` uniform steps of length ``delta`` takes
     the bang-bang pattern of the costate at its end (``u_e = u_max`` where ``lam_t >
-    lam_s``) and its exact flow ``expm(delta A(u))``, computed once per pattern met
-    (one batch per step) and kept for later sweeps. Each row's control is bang-bang
-    with switches on the grid: an exact admissible control with an exact flow, so its
-    final state is reachable and its payoff an exact lower bound.
+    lam_s``) and moves ``lam`` by the transpose of the pattern's exact flow ``expm(delta
+    A(u))``; the forward pass takes ``x0`` through the same flows. The compiled kernels
+    (:mod:`swarmocp._compiled.grid`) apply each flow to the vector by uniformization on
+    the sparse generator, truncated below rounding, without forming it. Each row's
+    control is bang-bang with switches on the grid: an exact admissible control with an
+    exact flow, so its final state is reachable and its payoff an exact lower bound.
+
+    A sweep's result (``steps`` below) is the rows' patterns, a bool array ``(n, N, E)``
+    in forward time order: ``steps[k, i]`` is row ``i``'s pattern on ``[k delta, (k + 1)
+    delta]``.
     """
 
     def __init__(self, game: SwarmGame, n: int):
@@ -145,83 +154,36 @@ class StepGrid:
         self.game = game
         self.n = int(n)
         self.delta = game.horizon / self.n
-        self.D = g.incidence
-        self.lo, self.hi = g.u_min_array, g.u_max_array
+        self.src = _plain(g.sources, np.int64)
+        self.dst = _plain(g.targets, np.int64)
+        self.lo = _plain(g.u_min_array)
+        self.hi = _plain(g.u_max_array)
         self.active = self.hi > self.lo
-        M = game.n_vertices
-        self._index: dict[int | bytes, int] = {}
-        self._bits = np.int64(1) << np.arange(min(g.n_edges, 62), dtype=np.int64)
-        self.Qs = np.empty((16, M, M))
-        self.patterns = np.empty((16, g.n_edges), dtype=bool)
-        self.n_q = 0
 
-    def _lookup(self, pat: np.ndarray) -> np.ndarray:
-        """Indices into :attr:`Qs` of the rows' patterns (N, E), computing new flows."""
-        E = pat.shape[1]
-        if E <= 62:  # one integer per pattern
-            keys = (pat.astype(np.int64) @ self._bits).tolist()
-        else:
-            keys = [row.tobytes() for row in np.packbits(pat, axis=1)]
-        index = self._index
-        first: dict = {}
-        for i, k in enumerate(keys):
-            if k not in index and k not in first:
-                first[k] = i
-        if first:
-            rows = np.fromiter(first.values(), dtype=np.intp, count=len(first))
-            n_q, n_new = self.n_q, rows.shape[0]
-            if n_q + n_new > self.Qs.shape[0]:
-                grown = np.empty((max(2 * self.Qs.shape[0], n_q + n_new), *self.Qs.shape[1:]))
-                grown[:n_q] = self.Qs[:n_q]
-                self.Qs = grown
-                grown_p = np.empty((self.Qs.shape[0], E), dtype=bool)
-                grown_p[:n_q] = self.patterns[:n_q]
-                self.patterns = grown_p
-            self.patterns[n_q:n_q + n_new] = pat[rows]
-            g = self.game.graph
-            self.Qs[n_q:n_q + n_new] = expm_batch(
-                g.generator(np.where(pat[rows], self.hi, self.lo)) * self.delta)
-            for i, k in enumerate(first):
-                index[k] = n_q + i
-            self.n_q = n_q + n_new
-        return np.array([index[k] for k in keys], dtype=np.intp)
+    def _edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+        return self.src, self.dst, self.lo, self.hi, self.delta
 
-    def sweep(self, C: np.ndarray) -> list[np.ndarray]:
-        """The step flows' indices of each row of ``C`` (N, M), backward: ``steps[0]`` is
-        the last step ``[T - delta, T]``."""
-        if self.Qs.nbytes > GRID_BYTES:
-            self._index.clear()
-            self.Qs = np.empty((16, *self.Qs.shape[1:]))
-            self.patterns = np.empty((16, self.patterns.shape[1]), dtype=bool)
-            self.n_q = 0
-        lam = np.array(C, dtype=float)
-        steps = []
-        for _ in range(self.n):
-            idx = self._lookup(((lam @ self.D) > 0) & self.active)
-            steps.append(idx)
-            lam = np.matmul(lam[:, None, :], self.Qs[idx])[:, 0, :]  # lam_k = Q^T lam_{k+1}
-        return steps
+    def sweep(self, C: np.ndarray) -> np.ndarray:
+        """The patterns ``(n, N, E)`` (forward in time) of the backward sweeps of the rows of
+        ``C`` (N, M)."""
+        return grid_sweep(*self._edges(), self.n, _plain(C))
 
-    def flows(self, steps: list[np.ndarray]) -> np.ndarray:
+    def flows(self, steps: np.ndarray) -> np.ndarray:
         """The rows' flows ``Phi`` (N, M, M) over the horizon."""
-        M = self.Qs.shape[-1]
-        F = np.broadcast_to(np.eye(M), (steps[0].shape[0], M, M)).copy()
-        for idx in reversed(steps):  # forward in time: the last backward step is the first
-            F = self.Qs[idx] @ F
-        return F
+        return grid_flows(*self._edges(), _plain(steps, np.bool_), self.game.n_vertices)
 
-    def final_states(self, steps: list[np.ndarray], x0: np.ndarray) -> np.ndarray:
+    def final_states(self, steps: np.ndarray, x0: np.ndarray) -> np.ndarray:
         """The rows' final states (N, M) from the initial density ``x0``."""
-        X = np.broadcast_to(np.asarray(x0, dtype=float), (steps[0].shape[0], x0.shape[0]))
-        for idx in reversed(steps):
-            X = np.matmul(self.Qs[idx], X[:, :, None])[:, :, 0]
-        return X
+        return grid_forward(*self._edges(), _plain(steps, np.bool_), _plain(x0))
 
-    def control(self, steps: list[np.ndarray], row: int) -> tuple[np.ndarray, np.ndarray]:
+    def sweep_final_states(self, C: np.ndarray, x0: np.ndarray) -> np.ndarray:
+        """``final_states(sweep(C), x0)``, the same numbers, without keeping the patterns."""
+        return grid_final_states(*self._edges(), self.n, _plain(C), _plain(x0))
+
+    def control(self, steps: np.ndarray, row: int) -> tuple[np.ndarray, np.ndarray]:
         """Row ``row``'s control as ``(times (K+1,), u (K, E))``, arcs merged."""
-        pats = [self.patterns[int(idx[row])] for idx in reversed(steps)]
         times = np.linspace(0.0, self.game.horizon, self.n + 1)
-        return compress(times, np.where(np.array(pats), self.hi, self.lo))
+        return compress(times, np.where(steps[:, row, :], self.hi, self.lo))
 
 
 def _grid_steps(game: SwarmGame, at_least: int) -> int:
@@ -231,24 +193,14 @@ def _grid_steps(game: SwarmGame, at_least: int) -> int:
     return max(at_least, int(np.ceil(game.horizon * rate / 0.5)))
 
 
-_GRIDS: dict[tuple[SwarmGame, int], StepGrid] = {}
-
-
 def step_grid(game: SwarmGame, n_steps: int = GRID_STEPS) -> StepGrid:
-    """The game's :class:`StepGrid` of (at least) ``n_steps`` steps (kept per game)."""
-    n = _grid_steps(game, n_steps)
-    key = (game, n)
-    grid = _GRIDS.get(key)
-    if grid is None:
-        if len(_GRIDS) >= 16:
-            _GRIDS.clear()
-        grid = _GRIDS[key] = StepGrid(game, n)
-    return grid
+    """The game's :class:`StepGrid` of (at least) ``n_steps`` steps."""
+    return StepGrid(game, _grid_steps(game, n_steps))
 
 
 def _batched_flows(game: SwarmGame, C: np.ndarray) -> np.ndarray:
     """Flows ``(N, M, M)`` of the step-wise bang-bang controls of terminal costates ``C`` (N, M)
-    on :data:`BANK_STEPS` steps (:class:`StepGrid`; its flows are not kept)."""
+    on :data:`BANK_STEPS` steps (:class:`StepGrid`)."""
     grid = StepGrid(game, _grid_steps(game, BANK_STEPS))
     return grid.flows(grid.sweep(C))
 
@@ -284,7 +236,7 @@ def _grid_stage(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray,
     C = np.array(C, dtype=float)
     live = np.arange(N)
     for _ in range(max(n_iter, 1)):
-        X = grid.final_states(grid.sweep(C[live]), x0)
+        X = grid.sweep_final_states(C[live], x0)
         v, G = _objective(game, X, Y, w)
         up = v > best_v[live]
         best_v[live[up]] = v[up]

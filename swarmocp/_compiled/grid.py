@@ -1,0 +1,403 @@
+"""Batched step-grid sweeps of many terminal costates (compiled).
+
+The grid stage of the best-response search (``groundtruth._costate.StepGrid``)
+sweeps each terminal costate ``c`` backward over ``n`` uniform steps of length
+``delta``: on each step the control is the bang-bang pattern of the costate at
+the step's end (``u_e = u_max_e`` where ``lam[t_e] > lam[s_e]`` and the edge is
+active, ``u_min_e`` elsewhere), and ``lam`` moves on by the transpose of the step's
+flow, ``lam_k = expm(delta A(u_k))^T lam_{k+1}``. The forward pass then takes an
+initial density through the same patterns, ``x_{k+1} = expm(delta A(u_k)) x_k``.
+
+Only vectors are needed, so no flow matrix is formed: each exponential is applied
+by **uniformization** on the sparse generator (``E`` edges, ``M`` vertices). With
+``q`` the largest total out-rate at ``u_max`` and, for a pattern ``u``, ``P(u) = I +
+A(u) / q`` (non-negative, each column summing to one),
+
+    expm(s A(u) / q) v = sum_i c_i(s) P^i v = v + sum_{i>=1} c_i(s) (P^i v - v),
+    c_i(s) = e^{-s} s^i / i!,
+
+the second form because the ``c_i`` sum to one: the coefficient of ``v`` is exactly
+1 (no drift of the mass from the rounded coefficients' sum) and ``P^i v - v`` is
+accumulated as fluxes along the edges (each flux added at its target and taken from
+its source, so mass moves and is not created). As ``|P|_1 = |P^T|_inf = 1``, cutting
+the series after ``K`` terms errs by at most ``2 e^{-s} sum_{i>K} s^i / i!`` times
+``|v|_1`` (forward) or ``|v|_inf`` (backward); ``K`` is the least order with ``2 e^{-s}
+s^{K+1} / (K+1)! / (1 - s/(K+2)) <= TAIL`` (1e-17 relative: 12 terms at ``s = 1/4``,
+what ``_grid_steps`` gives a step, the truncation of ``flows.expm``; 18 at ``s = 1``).
+So every application is the pattern's exact flow up to rounding: each final state is
+that of an admissible bang-bang control, its payoff an exact lower bound.
+
+Runs of steps with the same pattern are one flow: the forward pass applies
+``expm(L delta A)`` to a run of ``L`` equal steps at once (``q L delta <=``
+:data:`MAX_RUN`, longer runs in pieces), and the backward pass, which must look at
+``lam`` on every grid point to find the next pattern, computes the terms ``P^{T i} v -
+v`` of a run once and takes ``lam`` at its ``j``-th grid point as their combination with
+the coefficients of ``s = j q delta`` (``<=`` :data:`MAX_RUN_BACK`), until the pattern
+changes. Where one step has ``q delta`` above the cap, it is split into ``m`` equal
+substeps instead. :func:`grid_flows` applies the forward series to the rows of a flow
+matrix (the direction bank's ``Phi``, reused for every initial density): no dense
+exponential anywhere.
+
+Edges are plain arrays: ``src``, ``dst`` (int64, 0-based), ``lo``, ``hi``
+(float64, the control bounds; an edge is active where ``hi > lo``), with the
+generator convention of ``Graph.generator``: edge ``e`` moves mass from
+``src[e]`` to ``dst[e]`` at rate ``u_e``. Patterns are bool arrays ``(n, N, E)``
+in forward time order: ``pats[k, i]`` is row ``i``'s pattern on ``[k delta, (k+1) delta]``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._jit import kernel
+
+__all__ = ["MAX_RUN", "MAX_RUN_BACK", "TAIL", "grid_final_states", "grid_flows",
+           "grid_forward", "grid_sweep", "order", "series_table", "uniform_rate"]
+
+#: Bound of a truncated series' tail (relative to the vector's norm, per application).
+TAIL = 1e-17
+
+#: Largest ``q s`` of one forward application (a run of equal steps, or a substep).
+MAX_RUN = 1.0
+
+#: Largest ``q s`` of one backward run (or substep).
+MAX_RUN_BACK = 0.5
+
+
+@kernel
+def uniform_rate(src, hi, n_vertices):
+    """``q``: the largest total out-rate of a vertex at ``u = hi`` (1 where every rate is 0)."""
+    out = np.zeros(n_vertices)
+    for e in range(src.shape[0]):
+        out[src[e]] += hi[e]
+    q = 0.0
+    for i in range(n_vertices):
+        if out[i] > q:
+            q = out[i]
+    if q == 0.0:
+        q = 1.0
+    return q
+
+
+@kernel
+def order(s):
+    """The least ``K`` with ``2 e^{-s} s^{K+1} / (K+1)! / (1 - s/(K+2)) <= TAIL``."""
+    K = 0
+    term = math.exp(-s)  # e^{-s} s^K / K!
+    while K < 500:
+        nxt = term * s / (K + 1)
+        den = 1.0 - s / (K + 2)
+        if den > 0.0 and 2.0 * nxt <= TAIL * den:
+            break
+        K += 1
+        term = nxt
+    return K
+
+
+@kernel
+def series_table(q, delta, n, r_max):
+    """The series of runs of ``L = 1 .. cap`` steps: ``(m, cap, Ks, coef)``.
+
+    ``r = q delta``; where ``r > r_max`` a step is ``m`` substeps of ``r / m`` each and
+    ``cap = 1``, else ``m = 1`` and ``cap`` the longest run with ``cap r <= r_max``.
+    ``Ks[L]`` is the order of a run of ``L`` (sub)steps and ``coef[L, i - 1] = c_i(L r)``.
+    """
+    r = q * delta
+    m = 1
+    cap = n
+    if r > r_max:
+        m = math.ceil(r / r_max)
+        r = r / m
+        cap = 1
+    elif r * n > r_max:
+        cap = max(1, int(r_max / r))
+    Ks = np.zeros(cap + 1, dtype=np.int64)
+    k_max = 1
+    for L in range(1, cap + 1):
+        Ks[L] = order(L * r)
+        if Ks[L] > k_max:
+            k_max = Ks[L]
+    coef = np.zeros((cap + 1, k_max))
+    for L in range(1, cap + 1):
+        s = L * r
+        c = math.exp(-s)
+        for i in range(1, Ks[L] + 1):
+            c = c * s / i
+            coef[L, i - 1] = c
+    return m, cap, Ks, coef
+
+
+@kernel
+def _rates(pat, lo, hi, q, a):
+    """The pattern's scaled rates ``a[e] = u_e / q`` (``P = I + A(u) / q``)."""
+    for e in range(a.shape[0]):
+        a[e] = (hi[e] if pat[e] else lo[e]) / q
+
+
+@kernel
+def _pattern(lam, active, src, dst, pats, k, row):
+    """``pats[k, row]``: ``u_max`` where ``lam`` increases along an active edge."""
+    for e in range(src.shape[0]):
+        pats[k, row, e] = active[e] and lam[dst[e]] > lam[src[e]]
+
+
+@kernel
+def _same(pats, k1, k2, row):
+    """Whether steps ``k1`` and ``k2`` of row ``row`` have the same pattern."""
+    for e in range(pats.shape[2]):
+        if pats[k1, row, e] != pats[k2, row, e]:
+            return False
+    return True
+
+
+@kernel
+def _forward_series(x, a, src, dst, coef, K, v, w, g, corr):
+    """``x <- v + sum_{i=1}^K coef[i-1] (P^i v - v)``, ``v = x`` (``v``, ``w``, ``g``,
+    ``corr`` scratch)."""
+    M = x.shape[0]
+    for i in range(M):
+        v[i] = x[i]
+        w[i] = x[i]
+        corr[i] = 0.0
+    for j in range(K):
+        # w <- P w = w + A w / q: each edge's flux moved from its source to its target
+        for i in range(M):
+            g[i] = 0.0
+        for e in range(src.shape[0]):
+            if a[e] != 0.0:
+                f = a[e] * w[src[e]]
+                g[dst[e]] += f
+                g[src[e]] -= f
+        cj = coef[j]
+        for i in range(M):
+            w[i] += g[i]
+            corr[i] += cj * (w[i] - v[i])
+    for i in range(M):
+        x[i] = v[i] + corr[i]
+
+
+@kernel
+def _backward_series(lam, a, src, dst, coef, K, v, w, g, corr):
+    """``lam <- v + sum_{i=1}^K coef[i-1] (P^{T i} v - v)``, ``v = lam``."""
+    M = lam.shape[0]
+    for i in range(M):
+        v[i] = lam[i]
+        w[i] = lam[i]
+        corr[i] = 0.0
+    for j in range(K):
+        # w <- P^T w: (P^T w)_s = w_s + sum_{e from s} a_e (w_dst(e) - w_s)
+        for i in range(M):
+            g[i] = 0.0
+        for e in range(src.shape[0]):
+            if a[e] != 0.0:
+                g[src[e]] += a[e] * (w[dst[e]] - w[src[e]])
+        cj = coef[j]
+        for i in range(M):
+            w[i] += g[i]
+            corr[i] += cj * (w[i] - v[i])
+    for i in range(M):
+        lam[i] = v[i] + corr[i]
+
+
+@kernel
+def _sweep_row(c, src, dst, lo, hi, active, q, m, cap, Ks, coef, pats, row, lam, a, S, T):
+    """Row ``row``'s backward sweep from ``lam(T) = c``: patterns into ``pats[:, row]``.
+
+    ``S`` (4, M) and ``T`` (M, Ks.max()) are scratch: ``T[:, i-1]`` holds a run's
+    ``P^{T i} v - v``.
+    """
+    M = lam.shape[0]
+    v, w, g = S[0], S[1], S[2]
+    for i in range(M):
+        lam[i] = c[i]
+    k = pats.shape[0] - 1
+    _pattern(lam, active, src, dst, pats, k, row)
+    while k >= 0:
+        _rates(pats[k, row], lo, hi, q, a)
+        if cap == 1:  # one step at a time (in m substeps)
+            for _ in range(m):
+                _backward_series(lam, a, src, dst, coef[1], Ks[1], S[0], S[1], S[2], S[3])
+            k -= 1
+            if k >= 0:
+                _pattern(lam, active, src, dst, pats, k, row)
+            continue
+        # a run of pattern pats[k, row] from v = lam(t_{k+1}): lam at its j-th grid point
+        # back is v + sum_i c_i(j r) (P^{T i} v - v), the terms computed once
+        for i in range(M):
+            v[i] = lam[i]
+            w[i] = lam[i]
+        n_terms = 0
+        j = 0
+        while True:
+            j += 1
+            K = Ks[j]
+            while n_terms < K:
+                for i in range(M):
+                    g[i] = 0.0
+                for e in range(src.shape[0]):
+                    if a[e] != 0.0:
+                        g[src[e]] += a[e] * (w[dst[e]] - w[src[e]])
+                for i in range(M):
+                    w[i] += g[i]
+                    T[i, n_terms] = w[i] - v[i]
+                n_terms += 1
+            cj = coef[j]
+            for i in range(M):
+                acc = 0.0
+                for t in range(K):
+                    acc += cj[t] * T[i, t]
+                lam[i] = v[i] + acc
+            k -= 1
+            if k < 0:
+                break
+            _pattern(lam, active, src, dst, pats, k, row)
+            if j >= cap or not _same(pats, k, k + 1, row):
+                break
+
+
+@kernel
+def _forward_row(x0, src, dst, lo, hi, q, m, cap, Ks, coef, pats, row, x, a, S):
+    """Row ``row``'s final state from ``x0`` under ``pats[:, row]`` (into ``x``), each run
+    of equal patterns (at most ``cap`` steps) one application."""
+    n = pats.shape[0]
+    for i in range(x.shape[0]):
+        x[i] = x0[i]
+    k = 0
+    while k < n:
+        L = 1
+        while L < cap and k + L < n and _same(pats, k, k + L, row):
+            L += 1
+        _rates(pats[k, row], lo, hi, q, a)
+        for _ in range(m):
+            _forward_series(x, a, src, dst, coef[L], Ks[L], S[0], S[1], S[2], S[3])
+        k += L
+
+
+@kernel
+def grid_sweep(src, dst, lo, hi, delta, n, C):
+    """Patterns ``(n, N, E)`` (bool, forward in time) of the backward sweeps of the rows of
+    ``C`` (N, M) over ``n`` steps of length ``delta``."""
+    N, M = C.shape
+    E = src.shape[0]
+    q = uniform_rate(src, hi, M)
+    m, cap, Ks, coef = series_table(q, delta, n, MAX_RUN_BACK)
+    active = np.empty(E, dtype=np.bool_)
+    for e in range(E):
+        active[e] = hi[e] > lo[e]
+    pats = np.zeros((n, N, E), dtype=np.bool_)
+    lam = np.empty(M)
+    a = np.empty(E)
+    S = np.empty((4, M))
+    T = np.empty((M, coef.shape[1]))
+    for r in range(N):
+        _sweep_row(C[r], src, dst, lo, hi, active, q, m, cap, Ks, coef, pats, r, lam, a, S, T)
+    return pats
+
+
+@kernel
+def grid_forward(src, dst, lo, hi, delta, pats, x0):
+    """Final states ``(N, M)`` from ``x0`` (M,) under the patterns ``pats`` (n, N, E)."""
+    n, N, E = pats.shape
+    M = x0.shape[0]
+    q = uniform_rate(src, hi, M)
+    m, cap, Ks, coef = series_table(q, delta, n, MAX_RUN)
+    X = np.empty((N, M))
+    x = np.empty(M)
+    a = np.empty(E)
+    S = np.empty((4, M))
+    for r in range(N):
+        _forward_row(x0, src, dst, lo, hi, q, m, cap, Ks, coef, pats, r, x, a, S)
+        for i in range(M):
+            X[r, i] = x[i]
+    return X
+
+
+@kernel
+def grid_final_states(src, dst, lo, hi, delta, n, C, x0):
+    """The rows' final states ``(N, M)`` from ``x0``: :func:`grid_sweep` then
+    :func:`grid_forward`, one row at a time (the same numbers, without the patterns)."""
+    N, M = C.shape
+    E = src.shape[0]
+    q = uniform_rate(src, hi, M)
+    mb, cap_b, Ks_b, coef_b = series_table(q, delta, n, MAX_RUN_BACK)
+    mf, cap_f, Ks_f, coef_f = series_table(q, delta, n, MAX_RUN)
+    active = np.empty(E, dtype=np.bool_)
+    for e in range(E):
+        active[e] = hi[e] > lo[e]
+    pats = np.zeros((n, 1, E), dtype=np.bool_)
+    X = np.empty((N, M))
+    v = np.empty(M)
+    a = np.empty(E)
+    S = np.empty((4, M))
+    T = np.empty((M, coef_b.shape[1]))
+    for r in range(N):
+        _sweep_row(C[r], src, dst, lo, hi, active, q, mb, cap_b, Ks_b, coef_b, pats, 0, v, a,
+                   S, T)
+        _forward_row(x0, src, dst, lo, hi, q, mf, cap_f, Ks_f, coef_f, pats, 0, v, a, S)
+        for i in range(M):
+            X[r, i] = v[i]
+    return X
+
+
+@kernel
+def grid_flows(src, dst, lo, hi, delta, pats, n_vertices):
+    """The rows' flows ``Phi`` (N, M, M) under the patterns ``pats`` (n, N, E): ``Phi[i] @ x0``
+    is row ``i``'s final state from ``x0`` (the series of :func:`_forward_row` applied to
+    the matrix, each column a forward pass from a vertex)."""
+    n, N, E = pats.shape
+    M = n_vertices
+    q = uniform_rate(src, hi, M)
+    m, cap, Ks, coef = series_table(q, delta, n, MAX_RUN)
+    F = np.empty((N, M, M))
+    X = np.empty((M, M))
+    V = np.empty((M, M))
+    W = np.empty((M, M))
+    G = np.empty((M, M))
+    R = np.empty((M, M))
+    a = np.empty(E)
+    for r in range(N):
+        for i in range(M):
+            for col in range(M):
+                X[i, col] = 0.0
+            X[i, i] = 1.0
+        k = 0
+        while k < n:
+            L = 1
+            while L < cap and k + L < n and _same(pats, k, k + L, r):
+                L += 1
+            _rates(pats[k, r], lo, hi, q, a)
+            cL = coef[L]
+            for _ in range(m):
+                for i in range(M):
+                    for col in range(M):
+                        V[i, col] = X[i, col]
+                        W[i, col] = X[i, col]
+                        R[i, col] = 0.0
+                for j in range(Ks[L]):
+                    for i in range(M):
+                        for col in range(M):
+                            G[i, col] = 0.0
+                    for e in range(E):
+                        ae = a[e]
+                        if ae != 0.0:
+                            s = src[e]
+                            t = dst[e]
+                            for col in range(M):
+                                f = ae * W[s, col]
+                                G[t, col] += f
+                                G[s, col] -= f
+                    cj = cL[j]
+                    for i in range(M):
+                        for col in range(M):
+                            W[i, col] += G[i, col]
+                            R[i, col] += cj * (W[i, col] - V[i, col])
+                for i in range(M):
+                    for col in range(M):
+                        X[i, col] = V[i, col] + R[i, col]
+            k += L
+        for i in range(M):
+            for col in range(M):
+                F[r, i, col] = X[i, col]
+    return F
