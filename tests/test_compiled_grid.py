@@ -155,3 +155,22 @@ def test_series_truncation():
     assert cap == 1 and m == math.ceil(4.0 * HORIZON / 3 / 0.5)
     g = GRAPHS["grid3x3"]
     assert uniform_rate(g.sources, g.u_max_array, 9) == 4.0  # the centre's four out-edges
+
+
+def test_distinct_rows_is_the_greedy_loop():
+    """The compiled screen equals the plain greedy loop it replaced, on clustered points."""
+    from swarmocp._compiled.screen import distinct_rows
+
+    rng = np.random.default_rng(9)
+    centers = rng.normal(size=(7, 5))
+    X = centers[rng.integers(0, 7, 300)] + rng.normal(scale=1e-8, size=(300, 5))
+    order = np.argsort(-rng.normal(size=300), kind="stable")
+    for n_max, atol in ((4, 1e-7), (50, 1e-7), (50, 1e-9), (3, 10.0)):
+        ref: list[int] = []
+        for k in order:
+            if len(ref) >= n_max:
+                break
+            if any(np.max(np.abs(X[k] - X[p])) <= atol for p in ref):
+                continue
+            ref.append(int(k))
+        np.testing.assert_array_equal(distinct_rows(X, order, n_max, atol), ref)

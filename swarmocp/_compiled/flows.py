@@ -52,16 +52,30 @@ def scaling(nrm):
     return 0
 
 
+#: From this size on, the exponentials' matrix products go to BLAS (``@``); below, plain
+#: loops (a BLAS call costs more than a 4 x 4 product).
+BLAS_MIN_M = 9
+
+
 @kernel
 def _expm_scaled(X, s, out):
     """``out = expm(X 2^s)`` for an already scaled ``X`` (order-12 Horner, ``s`` squarings)."""
     M = X.shape[0]
-    T = np.empty((M, M))
     R = np.empty((M, M))
     for i in range(M):
         for j in range(M):
             R[i, j] = X[i, j] / TAYLOR_ORDER
         R[i, i] += 1.0
+    if M >= BLAS_MIN_M:
+        for k in range(TAYLOR_ORDER - 1, 0, -1):
+            R = (X @ R) / k
+            for i in range(M):
+                R[i, i] += 1.0
+        for _ in range(s):
+            R = R @ R
+        out[:, :] = R
+        return
+    T = np.empty((M, M))
     for k in range(TAYLOR_ORDER - 1, 0, -1):
         # R <- I + X R / k
         for i in range(M):

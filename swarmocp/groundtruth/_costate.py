@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._compiled.grid import grid_final_states, grid_flows, grid_forward, grid_sweep
+from .._compiled.screen import distinct_rows
 from .._pwc import compress
 from ..game import SwarmGame
 from ._sweep import extremal_control, final_state
@@ -301,14 +302,10 @@ def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray
     vals, grads = _objective(game, X, Y, w)
     order = np.argsort(-vals, kind="stable")
     starts: list[np.ndarray] = [np.asarray(c, dtype=float) for c in directions or []]
-    picked: list[np.ndarray] = []
-    for k in order:
-        if len(picked) >= n_basins:
-            break
-        if any(np.max(np.abs(X[k] - p)) <= same_atol for p in picked):
-            continue
-        picked.append(X[k])
-        starts.append(grads[k])  # the first fixed-point step from this entry
+    # the first fixed-point step from each of the n_basins best distinct entries
+    for k in distinct_rows(np.ascontiguousarray(X), order.astype(np.int64), int(n_basins),
+                           float(same_atol)):
+        starts.append(grads[k])
     if n_refined is not None and len(starts) > n_refined:
         # the batched stage takes every start (the caller's directions and the bank's
         # basins) to its grid fixed point; the exact sweeps then refine the best
