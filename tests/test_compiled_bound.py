@@ -238,3 +238,25 @@ def test_edge_cases():
     # no arcs
     assert arc_violation(AT[:0], args[0][:0], rates[:0], args[2][:0], args[3], np.ones(E),
                          np.ones(0), 1.0) == 0.0
+
+
+def test_chebyshev_center_of_an_interval_is_the_lp_s():
+    """The closed form of one dimension (two regions) equals the LP's centre and radius."""
+    from scipy.optimize import linprog
+
+    from swarmocp.groundtruth._bound import _chebyshev
+
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        A = rng.normal(size=(6, 1))
+        b = rng.uniform(0.5, 2.0, size=6)
+        z, r = _chebyshev(A, b)
+        res = linprog(np.r_[0.0, -1.0], A_ub=np.c_[A, np.abs(A)], b_ub=b,
+                      bounds=[(None, None), (0, None)], method="highs")
+        if res.status != 0:  # unbounded (all a of one sign): no interval
+            assert z is None
+            continue
+        assert z is not None
+        assert abs(r - res.x[1]) <= 1e-9
+        assert abs(z[0] - res.x[0]) <= 1e-9 or res.x[1] <= 1e-12
+    assert _chebyshev(np.array([[1.0], [-1.0]]), np.array([-1.0, -1.0]))[0] is None  # empty

@@ -263,6 +263,15 @@ def _chebyshev(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray | None, float]:
     """Chebyshev center and radius of ``{z : A z <= b}`` (``None`` if the LP fails)."""
     d = A.shape[1]
     norms = np.linalg.norm(A, axis=1)
+    if d == 1:  # an interval [dn, up]: its midpoint and half-length, in closed form
+        a = A[:, 0]
+        if np.any(a == 0) and np.any(b[a == 0] < 0):
+            return None, 0.0
+        up = float(np.min(b[a > 0] / a[a > 0])) if np.any(a > 0) else math.inf
+        dn = float(np.max(b[a < 0] / a[a < 0])) if np.any(a < 0) else -math.inf
+        if not (math.isfinite(up) and math.isfinite(dn)) or up < dn:
+            return None, 0.0
+        return np.array([0.5 * (up + dn)]), 0.5 * (up - dn)
     res = linprog(np.r_[np.zeros(d), -1.0], A_ub=np.c_[A, norms], b_ub=b,
                   bounds=[(None, None)] * d + [(0, None)], method="highs")
     if res.status != 0:
