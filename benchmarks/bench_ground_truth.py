@@ -45,8 +45,8 @@ per-state record is appended to a JSONL journal, so an interrupted run resumes
 where it stopped (``--journal``); the summary goes to ``--out`` (JSON) and a
 table to stdout. Every solve starts with empty result memos
 (:func:`swarmocp.groundtruth._bestresponse.clear_memo`), so that a variant run after another
-on the same state does not reuse its exact sweeps (the per-game pattern tables
-are kept: they are built once per game, as in any long run). One two-region
+on the same state does not reuse its exact sweeps (the per-game direction bank
+is kept: it is built once per game, as in any long run). One two-region
 solve before the first timed one (``warm_up_s``; the baseline's worker does the
 same) keeps the process's lazy imports and the loading of compiled kernels out
 of the first state's time.

@@ -7,7 +7,7 @@ states (:func:`swarmocp.sample_states`, ``--seed``) are solved by
 horizon 2.5), all in this one process:
 
 - the **first call** (state 0, solved once before the timed states) pays the
-  one-off work of a new game (direction bank, pattern tables, compiled
+  one-off work of a new game (direction bank, compiled
   functions); it is timed and reported on its own (``first_s``). A two-region
   solve before everything (``warm_up_s``, and in each baseline subprocess) takes
   the process's lazy imports out of it;
