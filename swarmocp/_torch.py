@@ -28,6 +28,14 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+# MKL's conditional numerical reproducibility, set before torch's MKL first runs: without
+# a CNR branch, MKL's default dispatch on some processors (seen on an AMD EPYC with
+# AVX-512) computes a matrix-product row differently by its position in the block, so a
+# state's PINN gradient differed in the last bits by which batch it was in (breaking
+# `blockwise`'s contract); "AUTO" keeps the processor's fastest branch, deterministically.
+# A value the user set is kept.
+os.environ.setdefault("MKL_CBWR", "AUTO")
+
 import torch
 
 from ._io import atomic_write_with
