@@ -63,8 +63,9 @@ def _memo_put(key: tuple, value: tuple[np.ndarray, ...]) -> None:
 def final_state(game: SwarmGame, times: np.ndarray, u: np.ndarray, x0: np.ndarray) -> np.ndarray:
     """``x(T)`` under a piecewise-constant control, exactly (a fresh array; memoized).
 
-    Bang-bang arcs (every rate at a bound) reuse the cached step flows of their
-    pattern plus the series for the remainder; other arcs use :func:`flows`.
+    Every arc is integrated by the compiled order-12 series of its sparse generator on
+    substeps with ``h |A(u)|_1 <= 1/4`` (:func:`swarmocp._compiled.sweep.final_state`),
+    exact to rounding for any control, bang-bang or not.
     """
     times = np.ascontiguousarray(times, dtype=float)
     u = np.ascontiguousarray(u, dtype=float)
@@ -106,7 +107,7 @@ def _extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
     the hard law ``u_e = u_max_e`` if ``lam_t(e) > lam_s(e)`` else ``u_min_e``
     (ties: the backward derivative decides, then the current arc is kept).
     Sign changes of ``lam_t - lam_s`` are detected on steps of ``T / n_steps``
-    (evaluated at once from cached powers of the step's exact flow); each
+    (compiled: :func:`swarmocp._compiled.sweep.extremal_control`); each
     switching time is then located by regula falsi on the exact flow (to
     ~1e-15 T). Two switches of one edge within a single step would be missed;
     the control returned is admissible regardless, and callers evaluate it
