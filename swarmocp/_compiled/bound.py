@@ -21,10 +21,10 @@ import math
 import numpy as np
 
 from ._jit import kernel
-from .flows import TAYLOR_ORDER, expm, expm_apply, norm1, scaling
+from .flows import flow_apply
 
 __all__ = ["LEAF", "MAX_DEPTH", "MAX_INTERVALS", "ORDER", "arc_violation", "costates",
-           "flow_apply", "taylor_tables"]
+           "taylor_tables"]
 
 #: Order of the Taylor models of ``f_e`` on an interval.
 ORDER = 12
@@ -35,27 +35,6 @@ MAX_DEPTH = 48
 #: Live intervals of one level above which the level's bounds are accepted as they are.
 MAX_INTERVALS = 20000
 _FACTORIAL = float(math.factorial(ORDER + 1))
-
-
-@kernel
-def flow_apply(A, v, t):
-    """``expm(t A) v`` by the cheaper of :func:`.flows.expm_apply` (``2^s`` Taylor steps on
-    the vector, ``12 2^s M^2`` products) and :func:`.flows.expm` (``s`` squarings of the
-    matrix, about ``(12 + s) M^3``), ``s`` the squarings that scale ``t |A|_1`` to 1/4:
-    the same series, so both are exact up to rounding; long flows cost ``log(t)``, not
-    ``t``."""
-    M = A.shape[0]
-    s = scaling(t * norm1(A))
-    if TAYLOR_ORDER * (1 << min(s, 60)) <= (TAYLOR_ORDER + s) * M:
-        return expm_apply(A, v, t)
-    P = expm(t * A)
-    out = np.empty(M)
-    for i in range(M):
-        acc = 0.0
-        for j in range(M):
-            acc += P[i, j] * v[j]
-        out[i] = acc
-    return out
 
 
 @kernel

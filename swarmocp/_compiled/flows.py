@@ -21,7 +21,8 @@ import numpy as np
 from ._jit import kernel
 
 __all__ = ["ORDER", "TAYLOR_ORDER", "apply_back", "apply_fwd", "evaluate", "expm", "expm_apply",
-           "expm_batch", "norm1", "scaling", "series_back", "series_fwd", "step_norm"]
+           "expm_batch", "flow_apply", "norm1", "scaling", "series_back", "series_fwd",
+           "step_norm"]
 
 #: Order of the Taylor series on the scaled matrix.
 TAYLOR_ORDER = 12
@@ -149,6 +150,27 @@ def expm_apply(A, v, t):
                 term[i] = nxt[i]
                 x[i] += nxt[i]
     return x
+
+
+@kernel
+def flow_apply(A, v, t):
+    """``expm(t A) v`` by the cheaper of :func:`expm_apply` (``2^s`` Taylor steps on
+    the vector, ``12 2^s M^2`` products) and :func:`expm` (``s`` squarings of the
+    matrix, about ``(12 + s) M^3``), ``s`` the squarings that scale ``t |A|_1`` to 1/4:
+    the same series, so both are exact up to rounding; long flows cost ``log(t)``, not
+    ``t``."""
+    M = A.shape[0]
+    s = scaling(t * norm1(A))
+    if TAYLOR_ORDER * (1 << min(s, 60)) <= (TAYLOR_ORDER + s) * M:
+        return expm_apply(A, v, t)
+    P = expm(t * A)
+    out = np.empty(M)
+    for i in range(M):
+        acc = 0.0
+        for j in range(M):
+            acc += P[i, j] * v[j]
+        out[i] = acc
+    return out
 
 
 # --------------------------------------------------------------------------- sparse generators

@@ -46,7 +46,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from .._compiled import gradient as _gradient
-from .._pwc import compress, flows, forward, merge_times, resample
+from .._pwc import compress, merge_times, resample
 from ..game import SwarmGame
 from ..policy import OpenLoopSchedule
 from ..simulate import simulate
@@ -354,11 +354,6 @@ class _GridProblem:
         grad = _gradient.grid_gradient(g.sources, g.targets, self.h, u, xi,
                                        np.ascontiguousarray(lam_T), _GL_NODES, _GL_WEIGHTS)
         return val, grad.ravel()
-
-    def value(self, u: np.ndarray) -> tuple[float, np.ndarray]:
-        P = flows(self.game, self.times, u)
-        xT = forward(P, self.x0)[-1]
-        return response_objective(self.game, xT, self.Y, self.w)[0], xT
 
 
 def _value(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, times: np.ndarray,
