@@ -588,3 +588,28 @@ def test_proof_is_skipped_where_convexity_is_not_known():
 
     with pytest.raises(ValueError, match="`prove` must be"):
         SolveOptions(prove="yes")
+
+
+def test_the_proof_replaces_the_full_round_and_changes_no_answer():
+    """Where the solve proves (four-region, alpha 1), a pair the cheap rounds leave unchanged
+    is proved instead of searched by a full round: the same equilibria as the searched solve
+    (whose full rounds confirm them), fewer best responses, and a bound above the gap."""
+    game = get_case("four-region")
+    x1, x2 = sample_states(4, 4, seed=23)
+    n_proved = 0
+    for k in range(4):
+        proved = solve_open_loop(game, x1[k], x2[k])
+        searched = solve_open_loop(game, x1[k], x2[k], prove=False)
+        assert proved.success and searched.success
+        assert proved.certificate == "proved" and searched.certificate == "searched"
+        assert proved.equilibrium == searched.equilibrium
+        np.testing.assert_allclose(proved.payoffs, searched.payoffs, rtol=0, atol=1e-12)
+        assert len(proved.alternatives) == len(searched.alternatives)
+        assert proved.nash_gap <= proved.nash_gap_bound <= 1e-5
+        its_p = proved.diagnostics["best_response_iteration"]
+        its_s = searched.diagnostics["best_response_iteration"]
+        for a, b in zip(its_p, its_s, strict=True):
+            if a["status"] == "certified" and "proved bound" in a["message"]:
+                n_proved += 1
+                assert a["best_responses"] < b["best_responses"]  # no full round
+    assert n_proved >= 4

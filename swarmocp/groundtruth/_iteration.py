@@ -13,6 +13,7 @@ deduplicated by their final states.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
@@ -41,8 +42,8 @@ class IterationStatus(Enum):
 
 
 ITERATION_MESSAGES: dict[IterationStatus, str] = {
-    IterationStatus.CERTIFIED: "a full round of best responses gains at most tol for both "
-    "players",
+    IterationStatus.CERTIFIED: "a full round of best responses, or a proved bound, gains at "
+    "most tol for both players",
     IterationStatus.CYCLE: "best responses returned to a strategy pair visited before",
     IterationStatus.LIMIT: "no fixed point within the round limit",
     IterationStatus.KNOWN: "the iteration reached an equilibrium certified before",
@@ -100,7 +101,10 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
                            br_options: BestResponseOptions | dict[str, Any] | None = None,
                            cheap_rounds: bool = True,
                            known: list[tuple[np.ndarray, np.ndarray]] | None = None,
-                           known_atol: float = 5e-3) -> IterationOutcome:
+                           known_atol: float = 5e-3,
+                           verify: Callable[[Strategy, Strategy],
+                                            tuple[np.ndarray, float] | None] | None = None
+                           ) -> IterationOutcome:
     """Alternate best responses from ``(s1, s2)`` until neither player gains more than ``tol``.
 
     Each round computes player 1's best response to player 2's final state
@@ -122,6 +126,13 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
 
     ``known``: final-state pairs of equilibria certified before; reaching one
     (within ``known_atol``) stops the iteration with status ``KNOWN``.
+
+    ``verify``: a proof in place of the full round. Called on the pair a cheap round left
+    unchanged, it returns ``(gains, bound)`` when it *proves* that neither player gains
+    more than ``tol`` (``bound <= tol``, the largest proved gain; ``gains``, each player's
+    largest gain it reached, a lower bound), and None otherwise. A proved pair is certified
+    without the full round (whose search could only confirm it: a full round moves only
+    above ``tol``); otherwise the full round runs as without ``verify``.
     """
     move_tol = tol / 10 if move_tol is None else move_tol
     full_opts = BestResponseOptions.coerce(br_options)
@@ -173,6 +184,14 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
                 pool2.append(s2)
         if not (moved1 or moved2):
             if cheap:
+                proof = verify(s1, s2) if verify is not None else None
+                if proof is not None:
+                    found, bound = proof
+                    gains = np.maximum(gains, found)
+                    return IterationOutcome(IterationStatus.CERTIFIED, s1, s2, gains.copy(), rnd,
+                                            pool1, pool2, f"the proved bound gains at most "
+                                            f"{bound:.2e} after {rnd} round(s) of cheap best "
+                                            f"responses", n_br)
                 cheap = False
                 continue
             return IterationOutcome(IterationStatus.CERTIFIED, s1, s2, gains.copy(), rnd,

@@ -260,10 +260,29 @@ def _prove(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
     return bound, ("proved" if bound <= opts.tol else "searched"), record
 
 
+def _pure_proof(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy,
+                s2: Strategy, J: np.ndarray, opts: SolveOptions,
+                proofs: dict[tuple[bytes, ...], tuple[float, str, dict[str, Any] | None]] | None
+                = None) -> tuple[float, str, dict[str, Any] | None]:
+    """:func:`_prove` of a pure pair with payoffs ``J``, memoized in ``proofs`` (one solve's:
+    the iteration's proof of a pair is its result's)."""
+    key = (s1.final.tobytes(), s2.final.tobytes(), np.asarray(J, dtype=float).tobytes())
+    if proofs is not None and key in proofs:
+        return proofs[key]
+    one = np.ones(1)
+    out = _prove(game, x1_0, x2_0, ((s2.final[None, :], one), (s1.final[None, :], one)), J,
+                 opts)
+    if proofs is not None:
+        proofs[key] = out
+    return out
+
+
 def _pure_result(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy,
                  s2: Strategy, gains: np.ndarray, detail: str, opts: SolveOptions, t0: float,
                  diagnostics: SolveDiagnostics, status: Status,
-                 alternatives: list[OpenLoopResult] | None = None) -> OpenLoopResult:
+                 alternatives: list[OpenLoopResult] | None = None,
+                 proofs: dict[tuple[bytes, ...], tuple[float, str, dict[str, Any] | None]] | None
+                 = None) -> OpenLoopResult:
     sched = _pair(s1, s2)
     traj = simulate(game, sched, x1_0, x2_0)
     J = np.asarray(traj.payoffs, dtype=float)
@@ -281,9 +300,7 @@ def _pure_result(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strate
     if not (diff <= RESIMULATION_ATOL and np.all(np.isfinite(J))):
         return _failure(Status.NUMERICAL_ERROR, f"re-simulation differs by {diff:.2e}", t0,
                         diagnostics, **common)
-    one = np.ones(1)
-    bound, certificate, proof = _prove(game, x1_0, x2_0, ((s2.final[None, :], one),
-                                                          (s1.final[None, :], one)), J, opts)
+    bound, certificate, proof = _pure_proof(game, x1_0, x2_0, s1, s2, J, opts, proofs)
     diagnostics = diagnostics.replace(proof=proof)
     if proof is not None and proof["deviation_found"] > opts.tol:
         return _failure(Status.NOT_CERTIFIED, f"the proof's cuts reached a deviation gaining "
@@ -536,6 +553,16 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[_Point
     failures: list[_Failure] = []
     rounds: list[IterationRecord] = []
     records = list(records)
+    proofs: dict[tuple[bytes, ...], tuple[float, str, dict[str, Any] | None]] = {}
+
+    def verify(s1: Strategy, s2: Strategy) -> tuple[np.ndarray, float] | None:
+        """The proof in place of the full round (where this game proves): ``(gains, bound)``
+        when the pair's bound is proved, the search's lower bounds as the gains."""
+        J = np.asarray(simulate(game, _pair(s1, s2), x1, x2).payoffs, dtype=float)
+        bound, certificate, proof = _pure_proof(game, x1, x2, s1, s2, J, opts, proofs)
+        if certificate != "proved" or proof is None or not proof["deviation_found"] <= tol:
+            return None
+        return np.asarray(proof["lower"], dtype=float) - J, bound
 
     def pure_found() -> bool:
         return any(e.kind == "pure" for e in found)
@@ -563,7 +590,8 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[_Point
         guess = record.guess
         it = iterate_best_responses(game, x1, x2, cand.s1, cand.s2, tol=tol,
                                     max_rounds=rounds_limit, br_options=br_opts,
-                                    known=known, known_atol=SAME_EQUILIBRIUM_ATOL)
+                                    known=known, known_atol=SAME_EQUILIBRIUM_ATOL,
+                                    verify=verify if opts.prove_for(game) else None)
         rounds.append(IterationRecord(guess=guess, status=it.status, rounds=it.rounds,
                                       gains=tuple(it.gains.tolist()), message=it.message,
                                       best_responses=it.n_best_responses))
@@ -644,7 +672,7 @@ def _certify(game: SwarmGame, x1: np.ndarray, x2: np.ndarray, cands: list[_Point
         if e.kind == "pure":
             assert e.s1 is not None and e.s2 is not None
             return _pure_result(game, x1, x2, e.s1, e.s2, e.gains, e.detail, opts, t0, diag,
-                                Status.CERTIFIED_PURE, alternatives)
+                                Status.CERTIFIED_PURE, alternatives, proofs)
         return _mixed_result(game, x1, x2, e, opts, t0, diag, alternatives)
 
     others = [result(found[k]) for k in order[1:]]
