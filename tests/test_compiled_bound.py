@@ -260,3 +260,74 @@ def test_chebyshev_center_of_an_interval_is_the_lp_s():
         assert abs(r - res.x[1]) <= 1e-9
         assert abs(z[0] - res.x[0]) <= 1e-9 or res.x[1] <= 1e-12
     assert _chebyshev(np.array([[1.0], [-1.0]]), np.array([-1.0, -1.0]))[0] is None  # empty
+
+
+@pytest.mark.parametrize("name", ["ring4", "star5", "four-region"])
+def test_arc_arrays_are_the_generators_and_out_rates(name):
+    game = GAMES[name]()
+    g = game.graph
+    rng = np.random.default_rng(11)
+    u = rng.uniform(size=(5, game.n_edges)) * g.u_max_array
+    AT, rates = _arc_arrays(game, u)
+    np.testing.assert_allclose(AT, np.stack([g.generator(v).T for v in u]), rtol=0, atol=1e-15)
+    ref = [np.bincount(g.sources, weights=v, minlength=g.n_vertices).max() for v in u]
+    np.testing.assert_allclose(rates, ref, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("name", ["ring4", "grid3x3", "four-region"])
+def test_fused_support_value_is_the_composition_of_the_references(name):
+    """One compiled call (swarmocp/_compiled/support.py) equals the pieces chained in numpy:
+    the sweep, exact final state, the reference costates and the reference bisection."""
+    from swarmocp.groundtruth._bound import ROUNDING_MARGIN, verified_support
+
+    game = GAMES[name]()
+    g = game.graph
+    rng = np.random.default_rng(5)
+    x0 = rng.dirichlet(np.ones(game.n_vertices))
+    for c, times, u in _controls(game, rng):
+        crange = float(c.max() - c.min())
+        sv = _certify_control(game, c, x0, times, u)
+        xT = final_state(game, times, u, x0)
+        assert abs(sv.value - float(c @ xT)) <= 1e-14
+        np.testing.assert_allclose(sv.state, xT, rtol=0, atol=1e-15)
+        bang = np.all((u == g.u_min_array) | (u == g.u_max_array))
+        if not bang:
+            assert sv.upper == math.inf and sv.margin == math.inf
+            continue
+        lam_end, lam0 = _costates_reference(game, times, u, c)
+        margin = _arc_violation_reference(game, times, u, lam_end, crange)
+        upper = (max(float(lam0 @ x0) + margin, float(c @ xT))
+                 + ROUNDING_MARGIN * (float(np.abs(c).sum()) + 1.0) * (1 + u.shape[0]))
+        assert _agree(sv.margin, margin, game, times, crange), (sv.margin, margin)
+        assert abs(sv.upper - upper) <= 1e-13 + abs(sv.margin - margin), (sv.upper, upper)
+    # the verified support value: the better of the two detections, above every control
+    c = rng.normal(size=game.n_vertices)
+    sv = verified_support(game, c, x0)
+    first = _certify_control(game, c, x0, *extremal_control(game, c))
+    assert sv.upper <= first.upper
+    grid = np.linspace(0.0, game.horizon, 5)
+    for _ in range(20):
+        v = g.u_min_array + rng.uniform(size=(4, game.n_edges)) * (g.u_max_array
+                                                                   - g.u_min_array)
+        assert float(c @ final_state(game, grid, v, x0)) <= sv.upper
+
+
+def test_interior_point_is_deep_inside_or_the_chebyshev_center():
+    from swarmocp.groundtruth._bound import INTERIOR_RADIUS, _chebyshev, _interior
+
+    rng = np.random.default_rng(9)
+    A = rng.normal(size=(12, 3))
+    A /= np.linalg.norm(A, axis=1)[:, None]
+    b = np.ones(12)
+    Z = rng.uniform(-0.1, 0.1, size=(6, 3))  # points well inside the unit-ish polytope
+    z, r = _interior(A, b, Z)
+    np.testing.assert_allclose(z, Z.mean(axis=0))
+    assert r >= INTERIOR_RADIUS and np.all(A @ z - b <= -r + 1e-15)
+    # a thin slab: the mean of its points is too close to a facet, the LP's centre is used
+    A2 = np.r_[A, [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]]
+    b2 = np.r_[b, 1e-3, 1e-3]
+    Z2 = np.c_[Z[:, :2], np.full(6, 9e-4)]
+    z2, r2 = _interior(A2, b2, Z2)
+    zc, rc = _chebyshev(A2, b2)
+    np.testing.assert_allclose(z2, zc)
+    assert r2 == rc and abs(rc - 1e-3) <= 1e-9

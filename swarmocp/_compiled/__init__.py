@@ -17,6 +17,7 @@ Modules, one concept each:
 - :mod:`.flows`: matrix exponentials and forward/backward products;
 - :mod:`.sweep`: the exact bang-bang costate sweep and exact final states;
 - :mod:`.bound`: the proof's HJB sign check along an extremal control's arcs;
+- :mod:`.support`: a cut's verified support value (sweep, costates, check) in one call;
 - :mod:`.gradient`: exact payoff gradients of controls on a fixed grid;
 - :mod:`.grid`: batched step-grid sweeps of many terminal costates;
 - :mod:`.screen`: the first distinct rows of many candidate points.

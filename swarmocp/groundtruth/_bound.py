@@ -45,10 +45,11 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial import HalfspaceIntersection, QhullError
 
-from .._compiled.bound import arc_violation, costates
+from .._compiled import support as _support
+from .._compiled.bound import arc_violation
 from ..game import SwarmGame
 from ._bestresponse import response_objective
-from ._sweep import extremal_control, final_state
+from ._sweep import _max_switches, _n_steps
 
 __all__ = ["BoundResult", "SupportValue", "best_response_bound", "boltzmann_quadratic_form",
            "convexity_certified", "verified_support"]
@@ -59,6 +60,11 @@ ROUNDING_MARGIN = 1e-12
 #: constant ``1 + 2 a`` to the bound; see docs/certificates.md, "Soundness").
 VERTEX_ACCURACY = 1e-9
 
+
+#: Smallest inscribed radius at which the mean of the cut points serves as Qhull's interior
+#: point (else the Chebyshev center is solved for). On 30 four-region proofs the mean's
+#: radius was 0.09-0.6, at least 0.35 times the Chebyshev radius.
+INTERIOR_RADIUS = 1e-2
 
 # --------------------------------------------------------------------------- convexity
 def boltzmann_quadratic_form(alpha: float, w: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -145,17 +151,17 @@ class SupportValue:
     n_arcs: int
 
 
+def _support_value(out: tuple[float, float, np.ndarray, float, int]) -> SupportValue:
+    upper, value, state, margin, n_arcs = out
+    return SupportValue(upper=upper, value=value, state=state, margin=margin, n_arcs=n_arcs)
+
+
 def _arc_arrays(game: SwarmGame, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per arc of the control ``u`` (K, E): the transposed generators ``A(u_k)^T``
-    (K, M, M) and the largest total out-rate of a vertex (K,)."""
+    """The arcs' transposed generators ``A(u_k)^T`` (K, M, M) and the largest total out-rate
+    of a vertex (K,) (:func:`swarmocp._compiled.support.arc_arrays`)."""
     g = game.graph
-    u = np.asarray(u, dtype=float)
-    K, M = u.shape[0], g.n_vertices
-    AT = np.ascontiguousarray(g.generator(u).transpose(0, 2, 1))
-    bins = (np.arange(K)[:, None] * M + g.sources[None, :]).ravel()
-    rates = np.bincount(bins, weights=u.ravel(), minlength=K * M).reshape(K, M).max(axis=1,
-                                                                                  initial=0.0)
-    return AT, rates
+    return _support.arc_arrays(g.sources, g.targets, np.ascontiguousarray(u, dtype=float),
+                               g.n_vertices)
 
 
 def _arc_violation(game: SwarmGame, times: np.ndarray, u: np.ndarray, lam_end: np.ndarray,
@@ -196,26 +202,16 @@ def _certify_control(game: SwarmGame, c: np.ndarray, x0: np.ndarray, times: np.n
     ``lam(0) . x0 + margin`` bounds ``c . x(T)`` over all admissible controls; the margin
     is small only when ``u`` is (nearly) the extremal control for ``c``. ``u`` must be
     bang-bang (each rate at ``u_min`` or ``u_max``); otherwise the bound is ``inf``.
-    The costates at the arcs' ends are exact products of matrix exponentials
-    (:func:`swarmocp._compiled.bound.costates`).
+    The costates at the arcs' ends are exact products of matrix exponentials; the margin
+    is :func:`_arc_violation`'s (one compiled call:
+    :func:`swarmocp._compiled.support.certify_control`).
     """
-    c = np.asarray(c, dtype=float)
     g = game.graph
-    if not np.all((u == g.u_min_array) | (u == g.u_max_array)):
-        xT = final_state(game, times, u, x0)
-        return SupportValue(upper=math.inf, value=float(c @ xT), state=xT, margin=math.inf,
-                            n_arcs=int(np.diff(times).size))
-    crange = float(c.max() - c.min())
-    xT = final_state(game, times, u, x0)
-    h = np.diff(np.asarray(times, dtype=float))
-    K = h.size
-    AT, rates = _arc_arrays(game, u)
-    lam_end, lam = costates(AT, h, np.ascontiguousarray(c))
-    margin = _arc_violation(game, times, u, lam_end, crange, AT=AT, rates=rates)
-    value = float(c @ xT)
-    upper = (max(float(lam @ x0) + margin, value)
-             + ROUNDING_MARGIN * (float(np.abs(c).sum()) + 1.0) * (1 + K))
-    return SupportValue(upper=upper, value=value, state=xT, margin=margin, n_arcs=K)
+    return _support_value(_support.certify_control(
+        g.sources, g.targets, g.u_min_array, g.u_max_array, g.incidence,
+        np.ascontiguousarray(c, dtype=float), np.ascontiguousarray(x0, dtype=float),
+        np.ascontiguousarray(times, dtype=float), np.ascontiguousarray(u, dtype=float),
+        ROUNDING_MARGIN))
 
 
 def verified_support(game: SwarmGame, c: np.ndarray, x0: np.ndarray, *,
@@ -244,18 +240,12 @@ def verified_support(game: SwarmGame, c: np.ndarray, x0: np.ndarray, *,
     -------
     SupportValue
     """
-    c = np.asarray(c, dtype=float)
-    crange = float(c.max() - c.min())
-    best: SupportValue | None = None
-    for steps in (n_steps, 8 * n_steps):
-        times, u = extremal_control(game, c, n_steps=steps)
-        out = _certify_control(game, c, x0, times, u)
-        if best is None or out.upper < best.upper:
-            best = out
-        if out.margin <= 1e-12 * max(crange, 1e-300):
-            break
-    assert best is not None
-    return best
+    g = game.graph
+    return _support_value(_support.verified_support(
+        g.sources, g.targets, g.u_min_array, g.u_max_array, g.incidence,
+        np.ascontiguousarray(c, dtype=float), np.ascontiguousarray(x0, dtype=float),
+        float(game.horizon), _n_steps(game, n_steps), _n_steps(game, 8 * n_steps),
+        _max_switches(game), ROUNDING_MARGIN))
 
 
 # --------------------------------------------------------------------------- polytope
@@ -277,6 +267,22 @@ def _chebyshev(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray | None, float]:
     if res.status != 0:
         return None, 0.0
     return res.x[:d], float(res.x[d])
+
+
+def _interior(A: np.ndarray, b: np.ndarray, Z: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """A point deep inside ``{z : A z <= b}`` and the radius of a ball around it inside.
+
+    The mean of the cut points ``Z`` (reachable states, so inside every outer polytope)
+    where its ball has radius at least :data:`INTERIOR_RADIUS`, else the Chebyshev center
+    (an LP, :func:`_chebyshev`). Qhull needs a strictly interior point, and one far from
+    every facet keeps its dual transform well conditioned.
+    """
+    if Z.shape[0] > 0 and A.shape[1] > 1:
+        z = Z.mean(axis=0)
+        radius = float(np.min((b - A @ z) / np.linalg.norm(A, axis=1)))
+        if radius >= INTERIOR_RADIUS:
+            return z, radius
+    return _chebyshev(A, b)
 
 
 def _vertices(A: np.ndarray, b: np.ndarray, interior: np.ndarray) -> np.ndarray:
@@ -509,7 +515,7 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
         failure = ""
         for _attempt in range(4):
             if interior is None or np.any(A @ interior - b > -1e-9):
-                interior, radius = _chebyshev(A, b)
+                interior, radius = _interior(A, b, (np.array(points) - 1.0 / M) @ V)
                 if interior is None or radius <= 1e-9:
                     # (nearly) lower-dimensional: relax the cuts, P stays an outer polytope
                     interior, failure = None, "the outer polytope has no interior point"

@@ -37,6 +37,11 @@ def _n_steps(game: SwarmGame, n_steps: int) -> int:
     return out
 
 
+def _max_switches(game: SwarmGame) -> int:
+    """The sweep's default budget of switches: ``20 E + 50``."""
+    return 20 * game.n_edges + 50
+
+
 #: Memo of exact results (:func:`final_state`, :func:`extremal_control`) keyed by the
 #: game and the bytes of the inputs. Both functions are deterministic, so a hit returns
 #: exactly what a recomputation would (results do not depend on the cache's state).
@@ -127,7 +132,7 @@ def _extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
     """
     g = game.graph
     n_steps = _n_steps(game, n_steps)
-    max_switches = 20 * g.n_edges + 50 if max_switches is None else max_switches
+    max_switches = _max_switches(game) if max_switches is None else max_switches
     return _kernels.extremal_control(g.sources, g.targets, g.u_min_array, g.u_max_array,
                                      np.ascontiguousarray(c, dtype=float),
                                      float(game.horizon), int(n_steps), int(max_switches))
