@@ -50,19 +50,18 @@ def flows(game: SwarmGame, times: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 def forward(P: np.ndarray, x0: np.ndarray) -> np.ndarray:
-    """States on the grid, ``x_{k+1} = P_k x_k``, shape ``(K+1, M)``."""
-    xs = [np.asarray(x0, dtype=float)]
-    for Pk in P:
-        xs.append(Pk @ xs[-1])
-    return np.stack(xs)
+    """States on the grid, ``x_{k+1} = P_k x_k``, shape ``(K+1, M)`` (compiled:
+    :func:`swarmocp._compiled.flows.chain_forward`)."""
+    P = np.ascontiguousarray(P, dtype=float)
+    x0 = np.ascontiguousarray(np.asarray(x0, dtype=float)[None, :])
+    return _flows.chain_forward(P, x0, False)[0]
 
 
 def backward(P: np.ndarray, lam_T: np.ndarray) -> np.ndarray:
-    """Costates on the grid, ``lam_k = P_k^T lam_{k+1}``, shape ``(K+1, M)``."""
-    lams = [np.asarray(lam_T, dtype=float)]
-    for Pk in P[::-1]:
-        lams.append(Pk.T @ lams[-1])
-    return np.stack(lams[::-1])
+    """Costates on the grid, ``lam_k = P_k^T lam_{k+1}``, shape ``(K+1, M)`` (compiled:
+    :func:`swarmocp._compiled.flows.chain_backward`)."""
+    PT = np.ascontiguousarray(np.swapaxes(np.asarray(P, dtype=float), -1, -2)[None])
+    return _flows.chain_backward(PT, np.ascontiguousarray(np.asarray(lam_T, float)[None, :]))[0]
 
 
 def merge_times(*grids: np.ndarray, tol: float = 1e-12) -> np.ndarray:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._compiled.flows import chain_backward, chain_forward
 from ._pwc import expm_batch as expm
 from .game import SwarmGame
 from .policy import OpenLoopSchedule, Policy
@@ -109,14 +110,13 @@ def _simulate_schedule(game: SwarmGame, sched: OpenLoopSchedule, x1: np.ndarray,
     # One matrix exponential per interval and player, shared by the whole batch.
     P1 = expm(game.graph.generator(u1) * h[:, None, None])
     P2 = expm(game.graph.generator(u2) * h[:, None, None])
-    xs1 = [x1]
-    xs2 = [x2]
-    for k in range(h.size):
-        xs1.append(np.clip(xs1[-1] @ P1[k].T, 0.0, None))
-        xs2.append(np.clip(xs2[-1] @ P2[k].T, 0.0, None))
-    X1 = np.stack(xs1, axis=-2)
-    X2 = np.stack(xs2, axis=-2)
+    # x_{k+1} = P_k x_k, clipped at zero (rounding), for every state of the batch
     batch = x1.shape[:-1]
+    M = x1.shape[-1]
+    X1 = chain_forward(P1, np.ascontiguousarray(x1.reshape(-1, M)), True).reshape(
+        (*batch, h.size + 1, M))
+    X2 = chain_forward(P2, np.ascontiguousarray(x2.reshape(-1, M)), True).reshape(
+        (*batch, h.size + 1, M))
     U1 = np.broadcast_to(u1, (*batch, *u1.shape)).copy()
     U2 = np.broadcast_to(u2, (*batch, *u2.shape)).copy()
     return Trajectory(times=t, x1=X1, x2=X2, u1=U1, u2=U2,
@@ -223,11 +223,12 @@ def costates(game: SwarmGame, trajectory: Trajectory) -> tuple[np.ndarray, np.nd
     l1T, l2T = game.algebra.own_payoff_gradients(x1T, x2T)
     h = np.diff(trajectory.times)
     out = []
+    M = game.n_vertices
     for lT, u in ((l1T, trajectory.u1), (l2T, trajectory.u2)):
         A = game.graph.generator(u) * h[:, None, None]  # (..., K, M, M)
         P = expm(np.swapaxes(A, -1, -2))
-        lams = [lT]
-        for k in range(h.size - 1, -1, -1):
-            lams.append(np.einsum("...mn,...n->...m", P[..., k, :, :], lams[-1]))
-        out.append(np.stack(lams[::-1], axis=-2))
+        batch = P.shape[:-3]
+        L = chain_backward(np.ascontiguousarray(P.reshape(-1, h.size, M, M)),
+                           np.ascontiguousarray(np.broadcast_to(lT, (*batch, M)).reshape(-1, M)))
+        out.append(L.reshape((*batch, h.size + 1, M)))
     return out[0], out[1]

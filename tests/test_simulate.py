@@ -145,3 +145,33 @@ def test_costates_are_payoff_sensitivities(four_region, rng):
             fd.append((gp[player] - gm[player]) / (2 * h))
         fd = np.array(fd)
         np.testing.assert_allclose(fd - fd.mean(), lam[0] - lam[0].mean(), atol=1e-7)
+
+
+def test_compiled_chains_equal_the_numpy_step_loops():
+    """simulate's and costates' compiled chains (swarmocp/_compiled/flows.py) against the
+    numpy loops they replaced, on a batch of states."""
+    from scipy.linalg import expm as scipy_expm
+
+    from swarmocp import OpenLoopSchedule, costates, get_case, sample_states, simulate
+
+    game = get_case("four-region")
+    g = game.graph
+    rng = np.random.default_rng(3)
+    times = np.r_[0.0, np.sort(rng.uniform(0, game.horizon, 6)), game.horizon]
+    u1 = rng.uniform(size=(7, game.n_edges)) * g.u_max_array
+    u2 = rng.uniform(size=(7, game.n_edges)) * g.u_max_array
+    x1, x2 = sample_states(4, 3, seed=8)
+    traj = simulate(game, OpenLoopSchedule(times=times, u1=u1, u2=u2), x1, x2)
+    h = np.diff(times)
+    for X, u, x0 in ((traj.x1, u1, x1), (traj.x2, u2, x2)):
+        ref = [x0]
+        for k in range(h.size):
+            ref.append(np.clip(ref[-1] @ scipy_expm(h[k] * g.generator(u[k])).T, 0.0, None))
+        np.testing.assert_allclose(X, np.stack(ref, axis=-2), rtol=0, atol=1e-14)
+    lam1, lam2 = costates(game, traj)
+    l1T, l2T = game.algebra.own_payoff_gradients(traj.x1[:, -1], traj.x2[:, -1])
+    for lam, u, lT in ((lam1, u1, l1T), (lam2, u2, l2T)):
+        ref = [lT]
+        for k in range(h.size - 1, -1, -1):
+            ref.append(ref[-1] @ scipy_expm(h[k] * g.generator(u[k])))
+        np.testing.assert_allclose(lam, np.stack(ref[::-1], axis=-2), rtol=0, atol=1e-14)

@@ -20,7 +20,8 @@ import numpy as np
 
 from ._jit import kernel
 
-__all__ = ["ORDER", "TAYLOR_ORDER", "apply_back", "apply_fwd", "evaluate", "expm", "expm_apply",
+__all__ = ["ORDER", "TAYLOR_ORDER", "apply_back", "apply_fwd", "chain_backward", "chain_forward",
+           "evaluate", "expm", "expm_apply",
            "expm_batch", "flow_apply", "norm1", "scaling", "series_back", "series_fwd",
            "step_norm"]
 
@@ -258,3 +259,48 @@ def apply_back(src, tgt, rate, s, lam, V):
     for _ in range(n_sub):
         series_back(src, tgt, rate, lam, V)
         evaluate(V, hs, lam)
+
+
+@kernel
+def chain_forward(P, X0, clip):
+    """States along a chain of flows, ``X[n, k+1] = P[k] X[n, k]`` from ``X[n, 0] = X0[n]``.
+
+    ``P`` (K, M, M), ``X0`` (N, M); returns (N, K + 1, M). With ``clip``, negative
+    entries (rounding below zero) are set to zero after every step (NaN passes).
+    """
+    K = P.shape[0]
+    M = P.shape[1]
+    N = X0.shape[0]
+    X = np.empty((N, K + 1, M))
+    for n in range(N):
+        for m in range(M):
+            X[n, 0, m] = X0[n, m]
+        for k in range(K):
+            for m in range(M):
+                acc = 0.0
+                for j in range(M):
+                    acc += P[k, m, j] * X[n, k, j]
+                if clip and acc < 0.0:
+                    acc = 0.0
+                X[n, k + 1, m] = acc
+    return X
+
+
+@kernel
+def chain_backward(P, lam_T):
+    """Costates along chains of flows, ``L[b, k] = P[b, k] L[b, k+1]`` from
+    ``L[b, K] = lam_T[b]``: ``P`` (B, K, M, M), ``lam_T`` (B, M); returns (B, K + 1, M)."""
+    B = P.shape[0]
+    K = P.shape[1]
+    M = P.shape[2]
+    L = np.empty((B, K + 1, M))
+    for b in range(B):
+        for m in range(M):
+            L[b, K, m] = lam_T[b, m]
+        for k in range(K - 1, -1, -1):
+            for m in range(M):
+                acc = 0.0
+                for j in range(M):
+                    acc += P[b, k, m, j] * L[b, k + 1, j]
+                L[b, k, m] = acc
+    return L

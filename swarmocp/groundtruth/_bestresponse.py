@@ -50,7 +50,7 @@ from .._pwc import compress, merge_times, resample
 from ..game import SwarmGame
 from ..policy import OpenLoopSchedule
 from ..simulate import simulate
-from ._costate import costate_search, direction_bank
+from ._costate import costate_search, direction_bank, mixture_objective
 from ._sweep import clear_memo as sweep_clear_memo
 from ._sweep import extremal_control, final_state
 
@@ -321,8 +321,9 @@ def _opponents(game: SwarmGame, y: np.ndarray, weights: np.ndarray | None
 def response_objective(game: SwarmGame, x: np.ndarray, Y: np.ndarray, w: np.ndarray
                        ) -> tuple[float, np.ndarray]:
     """``phi(x) = sum_j w_j S_a(x - y_j)`` and its gradient (the terminal costate)."""
-    S, dS = game.algebra.boltzmann_and_grad(x[None, :] - Y)
-    return float(w @ S[:, 0]), w @ dS
+    v, G = mixture_objective(game, np.asarray(x, dtype=float)[None, :], Y, w)
+    return float(v[0]), G[0]
+
 
 
 def _negated(prob: _GridProblem) -> Any:

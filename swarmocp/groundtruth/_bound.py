@@ -49,6 +49,7 @@ from .._compiled import support as _support
 from .._compiled.bound import arc_violation
 from ..game import SwarmGame
 from ._bestresponse import response_objective
+from ._costate import mixture_objective
 from ._sweep import _max_switches, _n_steps
 
 __all__ = ["BoundResult", "SupportValue", "best_response_bound", "boltzmann_quadratic_form",
@@ -298,8 +299,7 @@ def _vertices(A: np.ndarray, b: np.ndarray, interior: np.ndarray) -> np.ndarray:
 
 
 def _phi_batch(game: SwarmGame, X: np.ndarray, Y: np.ndarray, w: np.ndarray) -> np.ndarray:
-    S, _ = game.algebra.boltzmann_and_grad(X[:, None, :] - Y[None, :, :])
-    return S[..., 0] @ w
+    return mixture_objective(game, X, Y, w)[0]
 
 
 # --------------------------------------------------------------------------- the bound

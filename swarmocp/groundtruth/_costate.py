@@ -47,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._compiled import payoff as _payoff
 from .._compiled.grid import grid_final_states, grid_flows, grid_forward, grid_sweep
 from .._compiled.screen import distinct_rows
 from .._pwc import compress
@@ -206,15 +207,13 @@ def _batched_flows(game: SwarmGame, C: np.ndarray) -> np.ndarray:
     return grid.flows(grid.sweep(C))
 
 
-def _objective(game: SwarmGame, X: np.ndarray, Y: np.ndarray, w: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """``phi`` and its gradient at each row of ``X`` (N, M): values (N,), gradients (N, M)."""
-    N, M = X.shape
-    D = (X[:, None, :] - Y[None, :, :]).reshape(-1, M)
-    S, dS = game.algebra.boltzmann_and_grad(D)
-    S = S.reshape(N, -1)
-    dS = dS.reshape(N, Y.shape[0], M)
-    return S @ w, np.einsum("j,njm->nm", w, dS)
+def mixture_objective(game: SwarmGame, X: np.ndarray, Y: np.ndarray, w: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """``phi(x) = sum_j w_j S_a(x - y_j)`` and its gradient at each row of ``X`` (N, M):
+    values (N,), gradients (N, M) (one compiled call, :func:`swarmocp._compiled.payoff.mixture`)."""
+    return _payoff.mixture(np.ascontiguousarray(X, dtype=float),
+                           np.ascontiguousarray(Y, dtype=float),
+                           np.ascontiguousarray(w, dtype=float), float(game.alpha))
 
 
 #: Plain fixed-point iterations of the batched stage (at most; converged rows stop).
@@ -238,7 +237,7 @@ def _grid_stage(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray,
     live = np.arange(N)
     for _ in range(max(n_iter, 1)):
         X = grid.sweep_final_states(C[live], x0)
-        v, G = _objective(game, X, Y, w)
+        v, G = mixture_objective(game, X, Y, w)
         up = v > best_v[live]
         best_v[live[up]] = v[up]
         best_x[live[up]] = X[up]
@@ -299,7 +298,7 @@ def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray
         One entry per refined basin, each the best exact point of its path.
     """
     X = bank.flows @ x0  # (N, M)
-    vals, grads = _objective(game, X, Y, w)
+    vals, grads = mixture_objective(game, X, Y, w)
     order = np.argsort(-vals, kind="stable")
     starts: list[np.ndarray] = [np.asarray(c, dtype=float) for c in directions or []]
     # the first fixed-point step from each of the n_basins best distinct entries
@@ -319,7 +318,7 @@ def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray
             if any(np.max(np.abs(gx[k] - p)) <= same_atol for p in kept):
                 continue
             kept.append(gx[k])
-            exact_starts.append(_objective(game, gx[k][None, :], Y, w)[1][0])
+            exact_starts.append(mixture_objective(game, gx[k][None, :], Y, w)[1][0])
         starts = exact_starts
     M = x0.shape[0]
     seen = np.empty((len(starts) * max(n_iter, 1), M))
@@ -334,7 +333,7 @@ def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray
         for _ in range(max(n_iter, 1)):
             t, u = extremal_control(game, c)
             xT = final_state(game, t, u, x0)
-            v, gr = _objective(game, xT[None, :], Y, w)
+            v, gr = mixture_objective(game, xT[None, :], Y, w)
             improved = best is None or v[0] > best[0]
             if improved:
                 best = (float(v[0]), t, u, xT)
@@ -359,7 +358,7 @@ def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray
                     F = G - np.array(hist_z)
                     gamma = np.linalg.lstsq(np.diff(F, axis=0).T, F[-1], rcond=None)[0]
                     z = xT - np.diff(G, axis=0).T @ gamma
-            c = gr[0] if z is xT else _objective(game, z[None, :], Y, w)[1][0]
+            c = gr[0] if z is xT else mixture_objective(game, z[None, :], Y, w)[1][0]
         if best is not None:
             out.append(best)
     return out
