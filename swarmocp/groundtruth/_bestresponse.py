@@ -43,16 +43,17 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import Bounds, minimize
 
-from .._compiled import gradient as _gradient
+from .._compiled import response as _response
 from .._pwc import compress, merge_times, resample
 from ..game import SwarmGame
 from ..policy import OpenLoopSchedule
 from ..simulate import simulate
-from ._costate import costate_search, direction_bank, mixture_objective
+from ._costate import _plain, costate_search, direction_bank, mixture_objective
+from ._sweep import _MEMO as _SWEEP_MEMO
+from ._sweep import _max_switches, _memo_put, _n_steps, extremal_control, final_state
 from ._sweep import clear_memo as sweep_clear_memo
-from ._sweep import extremal_control, final_state
 
 __all__ = ["BestResponse", "BestResponseOptions", "NashGap", "best_response", "clear_memo",
            "nash_gap", "response_objective"]
@@ -339,21 +340,20 @@ class _GridProblem:
     def __init__(self, game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray,
                  times: np.ndarray):
         self.game = game
-        self.x0 = x0
-        self.Y, self.w = Y, w
+        self.x0 = _plain(x0)
+        self.Y, self.w = _plain(Y), _plain(w)
         self.times = times
-        self.h = np.diff(times)
+        self.h = _plain(np.diff(times))
         self.K, self.E = self.h.size, game.n_edges
         self.n_eval = 0
 
     def evaluate(self, uflat: np.ndarray) -> tuple[float, np.ndarray]:
         self.n_eval += 1
         g = self.game.graph
-        u = np.ascontiguousarray(uflat, dtype=float).reshape(self.K, self.E)
-        xs, xi = _gradient.grid_forward(g.sources, g.targets, self.h, u, self.x0, _GL_NODES)
-        val, lam_T = response_objective(self.game, xs[-1], self.Y, self.w)
-        grad = _gradient.grid_gradient(g.sources, g.targets, self.h, u, xi,
-                                       np.ascontiguousarray(lam_T), _GL_NODES, _GL_WEIGHTS)
+        u = _plain(np.reshape(uflat, (self.K, self.E)))
+        val, grad = _response.grid_objective(g.sources, g.targets, self.h, u, self.x0, self.Y,
+                                             self.w, float(self.game.alpha), _GL_NODES,
+                                             _GL_WEIGHTS)
         return val, grad.ravel()
 
 
@@ -389,16 +389,23 @@ def clear_memo() -> None:
 def _polish(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, times: np.ndarray,
             u: np.ndarray, val: float, xT: np.ndarray, n_polish: int
             ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """Replace ``u`` by the exact bang-bang extremal of its own payoff gradient if better."""
-    for _ in range(n_polish):
-        c = _objective(game, xT, Y, w)[1]
-        t2, u2 = extremal_control(game, c)
-        v2, x2 = _value(game, x0, Y, w, t2, u2)
-        if v2 > val + 1e-15:
-            times, u, val, xT = t2, u2, v2, x2
-        else:
-            break
-    return val, times, u, xT
+    """Replace ``u`` by the exact bang-bang extremal of its own payoff gradient if better
+    (up to ``n_polish`` rounds; one compiled call, :func:`swarmocp._compiled.response.polish`)."""
+    if n_polish <= 0:
+        return val, times, u, xT
+    times, u = _plain(times), _plain(u)
+    key = ("polish", game, x0.tobytes(), Y.tobytes(), w.tobytes(), u.shape, times.tobytes(),
+           u.tobytes(), float(val), int(n_polish))
+    hit = _SWEEP_MEMO.get(key)
+    if hit is None:
+        g = game.graph
+        v, t, u2, x = _response.polish(
+            g.sources, g.targets, g.u_min_array, g.u_max_array, float(game.horizon),
+            _n_steps(game, 128), _max_switches(game), _plain(x0), _plain(Y), _plain(w),
+            float(game.alpha), times, u, float(val), _plain(xT), int(n_polish))
+        hit = (np.array([v]), t, u2, x)
+        _memo_put(key, hit)  # exact reuse: the kernel is deterministic
+    return float(hit[0][0]), hit[1].copy(), hit[2].copy(), hit[3].copy()
 
 
 def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
@@ -522,7 +529,7 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
         ub = np.tile(g.u_max_array, prob.K)
         try:
             res = minimize(_negated(prob), u_init.ravel(),
-                           jac=True, method="L-BFGS-B", bounds=list(zip(lb, ub, strict=True)),
+                           jac=True, method="L-BFGS-B", bounds=Bounds(lb, ub),
                            options={"maxiter": max_iter, "ftol": 1e-15, "gtol": 1e-11})
             u_opt = np.clip(res.x.reshape(prob.K, prob.E), g.u_min_array, g.u_max_array)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError):

@@ -48,11 +48,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._compiled import payoff as _payoff
+from .._compiled import response as _response
 from .._compiled.grid import grid_final_states, grid_flows, grid_forward, grid_sweep
 from .._compiled.screen import distinct_rows
 from .._pwc import compress
 from ..game import SwarmGame
-from ._sweep import extremal_control, final_state
+from ._sweep import _max_switches, _n_steps, extremal_control
 
 __all__ = ["DirectionBank", "StepGrid", "costate_search", "direction_bank", "step_grid"]
 
@@ -320,45 +321,16 @@ def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray
             kept.append(gx[k])
             exact_starts.append(mixture_objective(game, gx[k][None, :], Y, w)[1][0])
         starts = exact_starts
-    M = x0.shape[0]
-    seen = np.empty((len(starts) * max(n_iter, 1), M))
-    n_seen = 0
+    if not starts:
+        return []
+    g = game.graph
+    vals, costs, states = _response.fixed_point_paths(
+        g.sources, g.targets, g.u_min_array, g.u_max_array, float(game.horizon),
+        _n_steps(game, 128), _max_switches(game), _plain(x0), _plain(Y), _plain(w),
+        float(game.alpha), _plain(np.array(starts)), int(n_iter), int(anderson),
+        float(same_atol))
     out = []
-    for c0 in starts:
-        c = c0
-        best: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
-        z: np.ndarray | None = None  # the point whose gradient gave c
-        hist_z: list[np.ndarray] = []
-        hist_g: list[np.ndarray] = []
-        for _ in range(max(n_iter, 1)):
-            t, u = extremal_control(game, c)
-            xT = final_state(game, t, u, x0)
-            v, gr = mixture_objective(game, xT[None, :], Y, w)
-            improved = best is None or v[0] > best[0]
-            if improved:
-                best = (float(v[0]), t, u, xT)
-            if z is not None and np.max(np.abs(xT - z)) <= 1e-13:
-                break  # a fixed point
-            if n_seen and np.min(np.max(np.abs(seen[:n_seen] - xT), axis=1)) <= same_atol:
-                break  # on a path already followed
-            seen[n_seen] = xT
-            n_seen += 1
-            if anderson <= 0 or z is None:
-                z = xT
-            elif not improved:  # the extrapolation overshot: plain step from the best point
-                hist_z, hist_g = [], []
-                z = best[3]
-            else:
-                hist_z.append(z)
-                hist_g.append(xT)
-                del hist_z[:-(anderson + 1)], hist_g[:-(anderson + 1)]
-                z = xT
-                if len(hist_z) >= 2:
-                    G = np.array(hist_g)
-                    F = G - np.array(hist_z)
-                    gamma = np.linalg.lstsq(np.diff(F, axis=0).T, F[-1], rcond=None)[0]
-                    z = xT - np.diff(G, axis=0).T @ gamma
-            c = gr[0] if z is xT else mixture_objective(game, z[None, :], Y, w)[1][0]
-        if best is not None:
-            out.append(best)
+    for v, c, x in zip(vals, costs, states, strict=True):
+        t, u = extremal_control(game, c)  # the path's best control (the kernel's, again)
+        out.append((float(v), t, u, x))
     return out

@@ -1,0 +1,148 @@
+"""The best response's inner loops, each one compiled call (docs/model.md, "Nash gap and
+certificates").
+
+Player ``i``'s best response maximizes ``phi(x(T))`` (:func:`.payoff.mixture`) over its
+reachable set. Three loops of the search run thousands of times per solve:
+
+- :func:`polish`: replace a control by the exact bang-bang extremal of its own payoff
+  gradient while that improves the payoff;
+- :func:`fixed_point_paths`: the map ``c <- grad phi(X(c))`` from several terminal
+  costates, with Anderson acceleration on the point where the gradient is taken;
+- :func:`grid_objective`: ``phi`` and its exact gradient for controls on a fixed grid
+  (the local optimizer's objective).
+
+Each chains kernels of :mod:`.sweep`, :mod:`.gradient` and :mod:`.payoff`; the rules are
+those of ``swarmocp.groundtruth._bestresponse`` and ``._costate``, which call them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._jit import kernel
+from .gradient import grid_forward, grid_gradient
+from .payoff import mixture
+from .sweep import extremal_control, final_state
+
+__all__ = ["fixed_point_paths", "grid_objective", "polish"]
+
+_EPS = float(np.finfo(np.float64).eps)
+
+
+@kernel
+def _phi(x, Y, w, alpha):
+    v, G = mixture(x.reshape((1, x.shape[0])), Y, w, alpha)
+    return v[0], G[0]
+
+
+@kernel
+def polish(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, times, u, val, xT,
+           n_polish):
+    """Up to ``n_polish`` rounds: the extremal control of ``grad phi(x(T))`` replaces
+    ``(times, u)`` when its payoff exceeds ``val`` by more than ``1e-15``; the first round
+    that does not improve ends the loop. Returns ``(val, times, u, x(T))``."""
+    for _ in range(n_polish):
+        c = _phi(xT, Y, w, alpha)[1]
+        t2, u2 = extremal_control(src, tgt, lo, hi, c, T, n_steps, max_switches)
+        x2 = final_state(src, tgt, t2, u2, x0)
+        v2 = _phi(x2, Y, w, alpha)[0]
+        if v2 > val + 1e-15:
+            times, u, val, xT = t2, u2, v2, x2
+        else:
+            break
+    return val, times, u, xT
+
+
+@kernel
+def fixed_point_paths(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, C0,
+                      n_iter, anderson, same_atol):
+    """The fixed-point map from each row of ``C0`` (S, M); per path, its best exact point.
+
+    Each path iterates ``z <- X(grad phi(z))`` (``X(c)``: the final state of ``c``'s
+    extremal control) for at most ``n_iter`` sweeps, stopping at a fixed point (``X``
+    within ``1e-13`` of ``z``) or on a point within ``same_atol`` of one an earlier sweep
+    (of any path) reached. With ``anderson > 0`` the point ``z`` is extrapolated from the
+    last ``anderson + 1`` pairs (least squares, numpy's default cutoff); a sweep whose value
+    is below the path's best restarts from the best point. Returns ``(values (S,),
+    costates (S, M), states (S, M))``: each path's best value, the costate whose extremal
+    control reached it and that control's final state.
+    """
+    S, M = C0.shape
+    n_it = max(n_iter, 1)
+    seen = np.empty((S * n_it, M))
+    n_seen = 0
+    best_v = np.full(S, -np.inf)
+    best_c = np.zeros((S, M))
+    best_x = np.zeros((S, M))
+    Hz = np.empty((anderson + 1, M))
+    Hg = np.empty((anderson + 1, M))
+    for s in range(S):
+        c = C0[s].copy()
+        z = np.empty(M)
+        have_z = False
+        n_hist = 0
+        started = False
+        for _ in range(n_it):
+            t, u = extremal_control(src, tgt, lo, hi, c, T, n_steps, max_switches)
+            xT = final_state(src, tgt, t, u, x0)
+            v, gr = _phi(xT, Y, w, alpha)
+            improved = (not started) or v > best_v[s]
+            if improved:
+                started = True
+                best_v[s] = v
+                best_c[s] = c
+                best_x[s] = xT
+            if have_z:
+                d = 0.0
+                for m in range(M):
+                    d = max(d, abs(xT[m] - z[m]))
+                if d <= 1e-13:
+                    break  # a fixed point
+            if n_seen > 0:
+                closest = np.inf
+                for q in range(n_seen):
+                    d = 0.0
+                    for m in range(M):
+                        d = max(d, abs(seen[q, m] - xT[m]))
+                    closest = min(closest, d)
+                if closest <= same_atol:
+                    break  # on a path already followed
+            seen[n_seen] = xT
+            n_seen += 1
+            z_is_x = True
+            if anderson <= 0 or not have_z:
+                z = xT.copy()
+            elif not improved:  # the extrapolation overshot: plain step from the best point
+                n_hist = 0
+                z = best_x[s].copy()
+                z_is_x = False
+            else:
+                if n_hist == anderson + 1:  # keep the last anderson + 1 pairs
+                    for q in range(anderson):
+                        Hz[q] = Hz[q + 1]
+                        Hg[q] = Hg[q + 1]
+                    n_hist -= 1
+                Hz[n_hist] = z
+                Hg[n_hist] = xT
+                n_hist += 1
+                z = xT.copy()
+                if n_hist >= 2:
+                    F = Hg[:n_hist] - Hz[:n_hist]
+                    dF = np.ascontiguousarray((F[1:] - F[:-1]).T)  # (M, n_hist - 1)
+                    dG = np.ascontiguousarray((Hg[1:n_hist] - Hg[:n_hist - 1]).T)
+                    rcond = _EPS * max(M, n_hist - 1)  # numpy's rcond=None
+                    gamma = np.linalg.lstsq(dF, F[n_hist - 1].copy(), rcond)[0]
+                    z = xT - dG @ gamma
+                    z_is_x = False
+            have_z = True
+            c = gr.copy() if z_is_x else _phi(z, Y, w, alpha)[1]
+    return best_v, best_c, best_x
+
+
+@kernel
+def grid_objective(src, tgt, h, u, x0, Y, w, alpha, nodes, weights):
+    """``(phi(x(T)), d phi / d u)`` for the controls ``u`` (K, E) on intervals ``h`` (K,):
+    :func:`.gradient.grid_forward`, the payoff, :func:`.gradient.grid_gradient`."""
+    xs, xi = grid_forward(src, tgt, h, u, x0, nodes)
+    val, lam_T = _phi(xs[xs.shape[0] - 1].copy(), Y, w, alpha)
+    return val, grid_gradient(src, tgt, h, u, xi, lam_T, nodes, weights)
