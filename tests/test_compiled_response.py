@@ -151,3 +151,43 @@ def test_grid_objective_equals_its_pieces(name):
                                     _GL_NODES, _GL_WEIGHTS)
     assert val == ref_v
     np.testing.assert_array_equal(grad, ref_g.ravel())
+
+
+@pytest.mark.parametrize("name", list(GAMES))
+def test_the_start_test_is_l_bfgs_b_s_own(name):
+    """Where the projected-gradient test holds, scipy's L-BFGS-B returns the start after no
+    iteration; where it fails, L-BFGS-B iterates (the shortcut never skips real work)."""
+    from scipy.optimize import Bounds, minimize
+
+    from swarmocp.groundtruth._bestresponse import LBFGS_GTOL, _negated, _stops_at_start
+
+    game, x0, Y, w, rng = _problem(name, 4)
+    g = game.graph
+    times = np.linspace(0.0, game.horizon, 7)
+    outcomes = set()
+    for trial in range(12):
+        if trial % 2:  # a polished bang-bang start: usually stationary
+            c = rng.normal(size=game.n_vertices)
+            t_s, u_s = extremal_control(game, c)
+            t_s, u_s = _polish(game, x0, Y, w, t_s, u_s,
+                               response_objective(game, final_state(game, t_s, u_s, x0),
+                                                  Y, w)[0],
+                               final_state(game, t_s, u_s, x0), 4)[1:3]
+            from swarmocp._pwc import merge_times, resample
+
+            grid = merge_times(times, t_s)
+            u0 = resample(t_s, u_s, grid)
+        else:  # an interior start: never stationary
+            grid = times
+            u0 = rng.uniform(0.2, 0.8, size=(6, game.n_edges)) * g.u_max_array
+        prob = _GridProblem(game, x0, Y, w, grid)
+        lb, ub = np.tile(g.u_min_array, prob.K), np.tile(g.u_max_array, prob.K)
+        stops = _stops_at_start(prob, u0.ravel(), lb, ub, LBFGS_GTOL)
+        res = minimize(_negated(prob), u0.ravel(), jac=True, method="L-BFGS-B",
+                       bounds=Bounds(lb, ub),
+                       options={"maxiter": 60, "ftol": 1e-15, "gtol": LBFGS_GTOL})
+        assert stops == (res.nit == 0), (stops, res.nit, res.message)
+        if stops:
+            np.testing.assert_array_equal(res.x, u0.ravel())
+        outcomes.add(stops)
+    assert outcomes == {True, False}

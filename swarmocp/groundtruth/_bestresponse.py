@@ -357,6 +357,29 @@ class _GridProblem:
         return val, grad.ravel()
 
 
+#: L-BFGS-B's tolerance on the projected gradient (its ``pgtol``).
+LBFGS_GTOL = 1e-11
+
+
+def _stops_at_start(prob: _GridProblem, z0: np.ndarray, lb: np.ndarray, ub: np.ndarray,
+                    gtol: float) -> bool:
+    """Whether L-BFGS-B, started at ``z0`` (inside the bounds), stops there at once.
+
+    Its first test, before any step: the largest entry of the projected gradient of the
+    minimized ``-phi`` (``g_i < 0``: ``max(z_i - ub_i, g_i)``, else ``min(z_i - lb_i, g_i)``)
+    at most ``gtol``; then it returns ``z0`` unchanged. A polished bang-bang start, whose
+    switching functions have the signs of its controls, nearly always passes (every start
+    of the ten-region and four-region benchmark states did), and the test costs one
+    objective evaluation instead of the optimizer's set-up.
+    """
+    v, grad = prob.evaluate(z0)
+    gr = -grad
+    if not (np.isfinite(v) and np.all(np.isfinite(gr))):
+        return False
+    pg = np.where(gr < 0, np.maximum(z0 - ub, gr), np.minimum(z0 - lb, gr))
+    return bool(np.max(np.abs(pg), initial=0.0) <= gtol)
+
+
 def _value(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, times: np.ndarray,
            u: np.ndarray) -> tuple[float, np.ndarray]:
     xT = final_state(game, times, u, x0)
@@ -528,10 +551,14 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
         lb = np.tile(g.u_min_array, prob.K)
         ub = np.tile(g.u_max_array, prob.K)
         try:
-            res = minimize(_negated(prob), u_init.ravel(),
-                           jac=True, method="L-BFGS-B", bounds=Bounds(lb, ub),
-                           options={"maxiter": max_iter, "ftol": 1e-15, "gtol": 1e-11})
-            u_opt = np.clip(res.x.reshape(prob.K, prob.E), g.u_min_array, g.u_max_array)
+            if _stops_at_start(prob, u_init.ravel(), lb, ub, LBFGS_GTOL):
+                u_opt = u_init  # what L-BFGS-B would return, without its set-up
+            else:
+                res = minimize(_negated(prob), u_init.ravel(),
+                               jac=True, method="L-BFGS-B", bounds=Bounds(lb, ub),
+                               options={"maxiter": max_iter, "ftol": 1e-15,
+                                        "gtol": LBFGS_GTOL})
+                u_opt = np.clip(res.x.reshape(prob.K, prob.E), g.u_min_array, g.u_max_array)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError):
             u_opt = u_init
         v_opt, x_opt = _value(game, x0, Y, w, grid, u_opt)
