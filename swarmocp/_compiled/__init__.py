@@ -18,6 +18,9 @@ Modules, one concept each:
 - :mod:`.sweep`: the exact bang-bang costate sweep and exact final states;
 - :mod:`.bound`: the proof's HJB sign check along an extremal control's arcs;
 - :mod:`.support`: a cut's verified support value (sweep, costates, check) in one call;
+- :mod:`.payoff`: the expected Boltzmann payoff against a mixture and its gradient;
+- :mod:`.response`: the best response's loops (polishing, fixed-point paths, grid objective);
+- :mod:`.shooting`: the exact PMP shooting iteration;
 - :mod:`.gradient`: exact payoff gradients of controls on a fixed grid;
 - :mod:`.grid`: batched step-grid sweeps of many terminal costates;
 - :mod:`.screen`: the first distinct rows of many candidate points.

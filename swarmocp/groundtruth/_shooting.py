@@ -31,11 +31,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._compiled import shooting as _kernel
 from ..game import SwarmGame
 from ..policy import OpenLoopSchedule
 from ._candidate import Candidate, CandidateStatus
+from ._costate import _plain
 from ._strategy import Strategy
-from ._sweep import extremal_control
+from ._sweep import _max_switches, _n_steps, extremal_control
 
 __all__ = ["GUESSES", "initial_guess", "shoot"]
 
@@ -101,52 +103,24 @@ def shoot(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy, s2:
         The last iterate (bang-bang strategies with exact switching times);
         ``status`` CONVERGED iff the residual fell below ``atol``, else NOT_CONVERGED.
     """
-    y1, y2 = s1.final.copy(), s2.final.copy()
-    M = y1.size
-    best = np.inf
-    stall = 0
-    beta = 1.0
-    res = np.inf
-    accelerate = anderson > 0
-    hist_y: list[np.ndarray] = []
-    hist_g: list[np.ndarray] = []
-    for it in range(1, max_iter + 1):
-        c1, _ = _grads(game, y1, y2)
-        n1 = Strategy.of(game, x1_0, *extremal_control(game, c1), "pmp")
-        y1_new = n1.final if accelerate else y1 + beta * (n1.final - y1)
-        _, c2 = _grads(game, y1_new, y2)
-        n2 = Strategy.of(game, x2_0, *extremal_control(game, c2), "pmp")
-        res = float(max(np.max(np.abs(n1.final - y1)), np.max(np.abs(n2.final - y2))))
-        s1, s2 = n1, n2
-        if res <= atol:
-            return Candidate(s1=s1, s2=s2, converged=True, iterations=it, residual=res,
-                             status=CandidateStatus.CONVERGED, method="shooting",
-                             message=f"PMP residual {res:.1e} after {it} iteration(s)")
-        if res < 0.5 * best:
-            best, stall = res, 0
-        else:
-            stall += 1
-            if stall >= 3:  # oscillating: plain iteration, damp the terminal-state update
-                if accelerate:
-                    accelerate, hist_y, hist_g = False, [], []
-                else:
-                    beta = max(beta * 0.5, 0.05)
-                stall, best = 0, res
-        if accelerate:
-            hist_y.append(np.concatenate([y1, y2]))
-            hist_g.append(np.concatenate([n1.final, n2.final]))
-            del hist_y[:-(anderson + 1)], hist_g[:-(anderson + 1)]
-            g = hist_g[-1]
-            if len(hist_y) >= 2:
-                F = np.array(hist_g) - np.array(hist_y)
-                dF = np.diff(F, axis=0)
-                dG = np.diff(np.array(hist_g), axis=0)
-                gamma = np.linalg.lstsq(dF.T, F[-1], rcond=None)[0]
-                g = g - dG.T @ gamma
-            y1, y2 = g[:M].copy(), g[M:].copy()
-        else:
-            y1, y2 = y1_new, y2 + beta * (n2.final - y2)
+    g = game.graph
+    c1, c2, converged, it, res = _kernel.shoot(
+        g.sources, g.targets, g.u_min_array, g.u_max_array, float(game.horizon),
+        _n_steps(game, 128), _max_switches(game), _plain(x1_0), _plain(x2_0),
+        _plain(s1.final), _plain(s2.final), float(game.alpha), int(max_iter), float(atol),
+        int(anderson))
+    if it == 0:  # no iteration: the pair as given
+        return Candidate(s1=s1, s2=s2, converged=False, iterations=0, residual=float(res),
+                         status=CandidateStatus.NOT_CONVERGED, method="shooting",
+                         message=f"PMP residual {res:.1e} after 0 iterations")
+    # the last iterate's strategies: the extremal controls of its costates (the kernel's)
+    n1 = Strategy.of(game, x1_0, *extremal_control(game, c1), "pmp")
+    n2 = Strategy.of(game, x2_0, *extremal_control(game, c2), "pmp")
+    if converged:
+        return Candidate(s1=n1, s2=n2, converged=True, iterations=it, residual=res,
+                         status=CandidateStatus.CONVERGED, method="shooting",
+                         message=f"PMP residual {res:.1e} after {it} iteration(s)")
     # the last LMO pair is admissible; its residual is the distance to its own targets
-    return Candidate(s1=s1, s2=s2, converged=False, iterations=max_iter, residual=res,
+    return Candidate(s1=n1, s2=n2, converged=False, iterations=max_iter, residual=res,
                      status=CandidateStatus.NOT_CONVERGED, method="shooting",
                      message=f"PMP residual {res:.1e} after {max_iter} iterations")
