@@ -67,7 +67,7 @@ def test_shooting_equals_the_python_loop(case, alpha):
         for guess in ("gradient", "reverse"):
             s1, s2 = initial_guess(game, x1[k], x2[k], guess)
             got = shoot(game, x1[k], x2[k], s1, s2)
-            r1, r2, conv, it, res = _shoot_reference(game, x1[k], x2[k], s1, s2)
+            r1, r2, conv, it, _ = _shoot_reference(game, x1[k], x2[k], s1, s2)
             assert got.converged == conv
             n_conv += conv
             if conv:  # the same PMP point (the gradients agree to rounding)
