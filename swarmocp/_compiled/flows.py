@@ -31,6 +31,10 @@ TAYLOR_ORDER = 12
 #: Order of the series of a sparse step (``h |A|_1 <= 1/4``).
 ORDER = 12
 
+#: ``1 / k`` for the series' terms (a product instead of a division in the inner loops:
+#: divisions dominated the sweeps' time; the result differs from ``/ k`` by at most an ulp).
+_INV = np.array([0.0] + [1.0 / k for k in range(1, max(ORDER, TAYLOR_ORDER) + 1)])
+
 
 @kernel
 def norm1(A):
@@ -85,7 +89,7 @@ def _expm_scaled(X, s, out):
                 acc = 0.0
                 for m in range(M):
                     acc += X[i, m] * R[m, j]
-                T[i, j] = acc / k
+                T[i, j] = acc * _INV[k]
             T[i, i] += 1.0
         R, T = T, R
     for _ in range(s):
@@ -146,7 +150,7 @@ def expm_apply(A, v, t):
                 acc = 0.0
                 for m in range(M):
                     acc += A[i, m] * term[m]
-                nxt[i] = acc * h / k
+                nxt[i] = acc * (h * _INV[k])
             for i in range(M):
                 term[i] = nxt[i]
                 x[i] += nxt[i]
@@ -187,11 +191,10 @@ def series_back(src, tgt, rate, v, V):
     for k in range(1, ORDER + 1):
         for i in range(M):
             V[k, i] = 0.0
+        inv = _INV[k]
         for e in range(src.shape[0]):
             s = src[e]
-            V[k, s] += rate[e] * (V[k - 1, tgt[e]] - V[k - 1, s])
-        for i in range(M):
-            V[k, i] /= k
+            V[k, s] += (rate[e] * inv) * (V[k - 1, tgt[e]] - V[k - 1, s])
 
 
 @kernel
@@ -203,12 +206,11 @@ def series_fwd(src, tgt, rate, v, V):
     for k in range(1, ORDER + 1):
         for i in range(M):
             V[k, i] = 0.0
+        inv = _INV[k]
         for e in range(src.shape[0]):
-            flow = rate[e] * V[k - 1, src[e]]
+            flow = (rate[e] * inv) * V[k - 1, src[e]]
             V[k, tgt[e]] += flow
             V[k, src[e]] -= flow
-        for i in range(M):
-            V[k, i] /= k
 
 
 @kernel
