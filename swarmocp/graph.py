@@ -103,6 +103,16 @@ class Graph:
         object.__setattr__(self, "u_min", u_min)
         object.__setattr__(self, "u_max", u_max)
 
+    def __hash__(self) -> int:
+        # the fields' hash, computed once: memo keys of the ground truth hash the game (and
+        # so its graph) thousands of times per solve (ints and floats hash the same in
+        # every process, so a pickled copy's cached value stays right)
+        h = self.__dict__.get("_hash")
+        if h is None:
+            h = hash((self.n_vertices, self.edges, self.u_min, self.u_max))
+            object.__setattr__(self, "_hash", h)
+        return h
+
     # ------------------------------------------------------------------ constructors
     @classmethod
     def from_edges(
