@@ -163,6 +163,9 @@ def arc_violation(AT, sign, rates, lam_end, D, span, h, crange):
 
     coef = np.empty(ORDER + 1)
     wpow = np.empty(ORDER + 1)
+    last_w = -1.0  # wpow and rem are those of (last_w, last_k): intervals of one level of
+    last_k = -1  # an arc share their width, so the powers are computed once per run
+    rem = 0.0
     total = 0.0
     for _depth in range(MAX_DEPTH):
         contrib = np.zeros(n)
@@ -176,9 +179,12 @@ def arc_violation(AT, sign, rates, lam_end, D, span, h, crange):
                 lam[i] = flow_apply(AT[k], lam_end[k], ta[i])
                 have[i] = True
             w = wd[i]
-            for j in range(ORDER + 1):
-                wpow[j] = math.pow(w, float(j))
-            rem = math.pow(2.0 * rates[k] * w, float(ORDER + 1)) * crange / _FACTORIAL
+            if w != last_w or k != last_k:
+                for j in range(ORDER + 1):
+                    wpow[j] = math.pow(w, float(j))
+                rem = math.pow(2.0 * rates[k] * w, float(ORDER + 1)) * crange / _FACTORIAL
+                last_w = w
+                last_k = k
             c = 0.0
             still = False
             for e in range(E):
