@@ -30,7 +30,9 @@ __all__ = ["extremal_arcs", "extremal_control", "final_state"]
 #: Up to this many vertices the sweep forms each arc's step flow ``expm(delta A^T)``
 #: (one dense ``M x M`` exponential per arc, then ``M^2`` per step); above, every step
 #: applies the series on the sparse generator (``12 (2 M + E)`` per step, no matrix).
-DENSE_MAX_M = 8
+#: Measured on rings (200 random costates, both variants in one process): dense 28 us
+#: against sparse 40 at M = 10, 42 against 45 at 12, 59 against 51 at 14.
+DENSE_MAX_M = 12
 
 
 @kernel
