@@ -174,3 +174,49 @@ def test_distinct_rows_is_the_greedy_loop():
                 continue
             ref.append(int(k))
         np.testing.assert_array_equal(distinct_rows(X, order, n_max, atol), ref)
+
+
+def _grid_stage_reference(game, x0, Y, w, C, n_iter):
+    """The grid stage before rows merged: every live row swept at every iteration."""
+    from swarmocp.groundtruth._costate import mixture_objective, step_grid
+
+    grid = step_grid(game)
+    N = C.shape[0]
+    best_v = np.full(N, -np.inf)
+    best_x = np.zeros((N, x0.shape[0]))
+    Z = np.full_like(best_x, np.nan)
+    C = np.array(C, dtype=float)
+    live = np.arange(N)
+    for _ in range(max(n_iter, 1)):
+        X = grid.sweep_final_states(C[live], x0)
+        v, G = mixture_objective(game, X, Y, w)
+        up = v > best_v[live]
+        best_v[live[up]] = v[up]
+        best_x[live[up]] = X[up]
+        moved = ~(np.max(np.abs(X - Z[live]), axis=1) <= 1e-13)
+        Z[live] = X
+        C[live] = G
+        live = live[moved]
+        if not live.size:
+            break
+    return best_v, best_x
+
+
+@pytest.mark.parametrize("graph", [so.Graph.ring(10), so.Graph.ring(20), so.Graph.grid(4, 4)])
+def test_grid_stage_with_merged_rows_is_bit_identical(graph):
+    """Rows whose states coincide follow one leader; each row's best value and state are
+    those of the stage that sweeps every row (repeated starts force merges)."""
+    from swarmocp.groundtruth._costate import _grid_stage
+
+    game = so.SwarmGame(graph=graph)
+    rng = np.random.default_rng(1)
+    M = game.n_vertices
+    for _ in range(3):
+        x0 = rng.dirichlet(np.ones(M))
+        Y = rng.dirichlet(np.ones(M), size=2)
+        w = np.array([0.5, 0.5])
+        C = np.r_[rng.normal(size=(20, M)), np.repeat(rng.normal(size=(3, M)), 4, axis=0)]
+        got = _grid_stage(game, x0, Y, w, C, 30)
+        ref = _grid_stage_reference(game, x0, Y, w, C, 30)
+        np.testing.assert_array_equal(got[0], ref[0])
+        np.testing.assert_array_equal(got[1], ref[1])

@@ -225,30 +225,49 @@ def _grid_stage(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray,
                 C: np.ndarray, n_iter: int) -> tuple[np.ndarray, np.ndarray]:
     """Every row of ``C`` iterated by ``c <- grad phi(X(c))`` on the batched step grid.
 
-    Returns each row's best value seen and its final state (the values are exact
-    payoffs of the grid's admissible controls). Rows whose final state stops moving
-    leave the batch.
+    Returns each row's best value seen (the first, where several are equal) and its
+    final state (the values are exact payoffs of the grid's admissible controls). Rows
+    whose final state stops moving leave the batch. A moving row whose final state
+    equals (bit for bit) that of an earlier moving row leaves it too: from there its
+    path *is* that row's (the map depends on the state alone, and the kernel treats rows
+    independently), so it takes that row's later values instead of recomputing them.
     """
     grid = step_grid(game)
-    N = C.shape[0]
-    best_v = np.full(N, -np.inf)
-    best_x = np.zeros((N, x0.shape[0]))
-    Z = np.full_like(best_x, np.nan)
+    N, M = C.shape[0], x0.shape[0]
+    n_it = max(n_iter, 1)
+    values = np.full((N, n_it), -np.inf)  # each row's value at each iteration it ran
+    states = np.zeros((N, n_it, M))
+    Z = np.full((N, M), np.nan)
     C = np.array(C, dtype=float)
     live = np.arange(N)
-    for _ in range(max(n_iter, 1)):
+    follows: list[tuple[int, int, int]] = []  # (row, leader, iteration of the merge)
+    for it in range(n_it):
         X = grid.sweep_final_states(C[live], x0)
         v, G = mixture_objective(game, X, Y, w)
-        up = v > best_v[live]
-        best_v[live[up]] = v[up]
-        best_x[live[up]] = X[up]
+        values[live, it] = v
+        states[live, it] = X
         moved = ~(np.max(np.abs(X - Z[live]), axis=1) <= 1e-13)
         Z[live] = X
         C[live] = G
-        live = live[moved]
+        leaders: dict[bytes, int] = {}
+        keep = moved.copy()
+        for a in np.flatnonzero(moved):
+            key = X[a].tobytes()
+            lead = leaders.get(key)
+            if lead is None:
+                leaders[key] = int(live[a])
+            else:
+                follows.append((int(live[a]), lead, it))
+                keep[a] = False
+        live = live[keep]
         if not live.size:
             break
-    return best_v, best_x
+    for row, lead, it in reversed(follows):  # a leader's own later merges are filled first
+        values[row, it + 1:] = values[lead, it + 1:]
+        states[row, it + 1:] = states[lead, it + 1:]
+    values = np.where(np.isnan(values), -np.inf, values)
+    first = np.argmax(values, axis=1)  # the first of the largest, as a running maximum keeps
+    return values[np.arange(N), first], states[np.arange(N), first]
 
 
 def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, *,
