@@ -539,7 +539,7 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
         Xv = 1.0 / M + Zv @ V.T
         viol = float(np.max(Zv @ A.T - b))
         vals = _phi_batch(game, Xv, Y, w)
-        n_vertices = int(np.unique(np.round(Zv, 12), axis=0).shape[0])
+        n_vertices = len({z.tobytes() for z in np.round(Zv, 12) + 0.0})  # as np.unique(axis=0)
         convex, worst = convexity_certified(alpha, Xv, Y)
         top = int(np.argmax(vals))
         upper = float(vals[top]) + lip * (VERTEX_ACCURACY + max(viol, 0.0))
