@@ -17,7 +17,9 @@ the solver's own internal functions (wrapped for the run, results unchanged):
   ``polish`` (exact bang-bang polishing), ``L-BFGS`` (local optimization on the
   merged grid) and ``other``;
 - ``restarts``: random restarts' PMP points and their cheap screens;
-- ``double oracle`` and ``other`` (selection, bound, result assembly).
+- ``double oracle``, ``proof`` (the proved bound, where the solve proves: its
+  first computation for each pair, which the result reuses) and ``other``
+  (selection, re-simulation, result assembly).
 
 It also counts cheap and full best responses, grid-stage and exact-sweep calls.
 The same states are first solved unwrapped, and each graph's line gives both
@@ -51,7 +53,7 @@ from bench_scaling import parse_graph
 
 PHASES = ("candidates", "cheap BR", "full BR: grid stage", "full BR: exact paths",
           "full BR: polish", "full BR: L-BFGS", "full BR: other", "restarts",
-          "double oracle", "other")
+          "double oracle", "proof", "other")
 
 
 class Profiler:
@@ -112,6 +114,7 @@ def install(prof: Profiler) -> None:
               else "restarts")
     prof.wrap(svm, "nash_gap", lambda *a, **k: "restart screens")
     prof.wrap(svm, "double_oracle", lambda *a, **k: "double oracle")
+    prof.wrap(svm, "_prove", lambda *a, **k: "proof")  # the proved bound (M <= 4, alpha <= 1)
     inner = lambda label: (lambda *a, **k: label if prof.inside("full BR") else None)  # noqa: E731
     prof.wrap(brm, "costate_search", inner("costate search"))
     prof.wrap(csm, "_grid_stage", inner("grid stage"))
@@ -130,6 +133,7 @@ def phases(t: dict[str, float], total: float) -> dict[str, float]:
     out["full BR: other"] = full - cs - out["full BR: polish"] - out["full BR: L-BFGS"]
     out["restarts"] = t.get("restarts", 0.0) + t.get("restart screens", 0.0)
     out["double oracle"] = t.get("double oracle", 0.0)
+    out["proof"] = t.get("proof", 0.0)
     out["other"] = total - sum(out.values())
     return out
 
