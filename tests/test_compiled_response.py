@@ -131,7 +131,7 @@ def _starts_of(game, x0, Y, w, directions):
     from swarmocp.groundtruth._costate import mixture_objective
 
     bank = direction_bank(game, 50, 0)
-    X = bank.flows @ x0
+    X = (bank.flows.reshape(-1, x0.size) @ x0).reshape(-1, x0.size)  # as costate_search
     vals, grads = mixture_objective(game, X, Y, w)
     return [*directions, grads[int(np.argmax(vals))]]
 

@@ -317,7 +317,8 @@ def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray
     list of (value, times, u, final_state)
         One entry per refined basin, each the best exact point of its path.
     """
-    X = bank.flows @ x0  # (N, M)
+    M = x0.shape[0]
+    X = (bank.flows.reshape(-1, M) @ x0).reshape(-1, M)  # (N, M), one matrix-vector product
     vals, grads = mixture_objective(game, X, Y, w)
     order = np.argsort(-vals, kind="stable")
     starts: list[np.ndarray] = [np.asarray(c, dtype=float) for c in directions or []]
