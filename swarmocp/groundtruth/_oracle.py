@@ -111,8 +111,8 @@ def double_oracle(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
     for it in range(1, max_iter + 1):
         Y1 = np.stack([s.final for s in pool1])
         Y2 = np.stack([s.final for s in pool2])
-        A = np.array([[game.payoffs(a, b)[0] for b in Y2] for a in Y1])
-        B = np.array([[game.payoffs(a, b)[1] for b in Y2] for a in Y1])
+        P = game.payoffs(Y1[:, None, :], Y2[None, :, :])  # (n1, n2, 2), every pair at once
+        A, B = P[..., 0], P[..., 1]
         sol = restricted_equilibrium(A, B)
         sup1 = np.flatnonzero(sol.p > 1e-12)
         sup2 = np.flatnonzero(sol.q > 1e-12)
