@@ -33,6 +33,11 @@ def validate_density(x: Any, n_vertices: int, *, name: str = "x",
     if arr.ndim not in (1, 2) or arr.shape[-1] != n_vertices:
         raise ValueError(f"`{name}` must have {n_vertices} entries (one per region); "
                          f"got shape {arr.shape}")
+    # the common case in three reductions (NaN or inf fail it: they reach min or the sums);
+    # otherwise the checks below find what is wrong and say so
+    low = float(arr.min()) if arr.size else 0.0
+    if low >= -atol and bool(np.all(np.abs(arr.sum(axis=-1) - 1.0) <= atol)):
+        return np.maximum(arr, 0.0)  # as np.clip(arr, 0, None), faster
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"`{name}` must be finite; got {np.array2string(arr, precision=4)}")
     if np.any(arr < -atol):

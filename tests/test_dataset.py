@@ -109,7 +109,9 @@ def test_sigterm_stops_the_worker_pool_and_leaves_a_resumable_file(tmp_path):
     interrupt's message, no worker or forkserver left alive in its session, and a readable
     partial file (resuming one is the SIGKILL test's)."""
     out = tmp_path / "term.h5"
-    cmd = [sys.executable, "-m", "swarmocp", "dataset", "--case", "ten-region", "-n", "40",
+    # 400 states: far more than run before the signal (the compiled solver does 40 in a
+    # few seconds), so the run is certainly stopped mid-way; it is killed, not finished
+    cmd = [sys.executable, "-m", "swarmocp", "dataset", "--case", "ten-region", "-n", "400",
            "--seed", "3", "--workers", "2", "--out", str(out), "--no-progress",
            "--checkpoint-s", "0.2"]
     proc = _start_until_first_chunk(cmd, out, start_new_session=True)
@@ -132,7 +134,7 @@ def test_sigterm_stops_the_worker_pool_and_leaves_a_resumable_file(tmp_path):
         else:
             time.sleep(0.1)
     assert not alive, "processes of the stopped run are still alive"
-    assert 0 < load_dataset(out).done.sum() < 40
+    assert 0 < load_dataset(out).done.sum() < 400
 
 
 def test_an_interrupt_between_chunks_stops_the_pool_before_generation_returns(tmp_path,

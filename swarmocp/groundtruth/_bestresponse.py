@@ -50,6 +50,7 @@ from .._pwc import compress, merge_times, resample
 from ..game import SwarmGame
 from ..policy import OpenLoopSchedule
 from ..simulate import simulate
+from ._checks import sums_to_one
 from ._costate import _plain, costate_search, direction_bank, mixture_objective
 from ._sweep import _MEMO as _SWEEP_MEMO
 from ._sweep import _max_switches, _memo_put, _n_steps, extremal_control, final_state
@@ -313,7 +314,7 @@ def _opponents(game: SwarmGame, y: np.ndarray, weights: np.ndarray | None
         w = np.full(Y.shape[0], 1.0 / Y.shape[0])
     else:
         w = np.asarray(weights, dtype=float).ravel()
-        if w.shape != (Y.shape[0],) or np.any(w < 0) or not np.isclose(w.sum(), 1.0):
+        if w.shape != (Y.shape[0],) or np.any(w < 0) or not sums_to_one(w):
             raise ValueError(f"`weights` must be {Y.shape[0]} non-negative numbers summing to "
                              f"1; got {weights!r}")
     return Y, w
@@ -541,7 +542,7 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
             break
         if k not in order:
             order.append(k)
-    uniform = np.linspace(0.0, T, n_intervals + 1)
+    uniform = np.linspace(0.0, T, n_intervals + 1) if max_iter > 0 else None
     local_values = [] if max_iter > 0 else [float(pv[k]) for k in order]
     for k in order if max_iter > 0 else []:
         _, t_s, u_s, _ = polished[k]

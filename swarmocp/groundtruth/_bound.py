@@ -49,6 +49,7 @@ from .._compiled import support as _support
 from .._compiled.bound import arc_violation
 from ..game import SwarmGame
 from ._bestresponse import response_objective
+from ._checks import sums_to_one
 from ._costate import mixture_objective
 from ._sweep import _max_switches, _n_steps
 
@@ -441,7 +442,7 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
     else:
         w = np.asarray(weights, dtype=float).ravel()
         if (w.shape != (Y.shape[0],) or not np.all(np.isfinite(w)) or np.any(w < 0)
-                or not np.isclose(w.sum(), 1.0)):
+                or not sums_to_one(w)):
             raise ValueError(f"`weights` must be {Y.shape[0]} non-negative numbers summing to "
                              f"1; got {weights!r}")
     if lower is not None:

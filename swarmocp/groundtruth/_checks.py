@@ -9,7 +9,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 __all__ = ["check_bool", "check_int", "check_positive", "check_sharpness", "coerce_record",
-           "record_fields"]
+           "record_fields", "sums_to_one"]
 
 _R = TypeVar("_R")
 
@@ -25,6 +25,12 @@ def check_positive(name: str, value: Any) -> None:
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer) \
             or not (math.isfinite(value) and value > 0):
         raise ValueError(f"`{name}` must be a positive number; got {value!r}")
+
+
+def sums_to_one(w: np.ndarray) -> bool:
+    """Whether the probabilities ``w`` sum to 1 as ``np.isclose(w.sum(), 1)`` judges it
+    (``|sum - 1| <= 1e-8 + 1e-5``), without its cost."""
+    return abs(float(w.sum()) - 1.0) <= 1e-8 + 1e-5
 
 
 def check_bool(name: str, value: Any) -> None:
