@@ -205,11 +205,11 @@ def _backward_series(lam, a, src, dst, coef, K, v, w, g, corr):
 def _sweep_row(c, src, dst, lo, hi, active, q, m, cap, Ks, coef, pats, row, lam, a, S, T):
     """Row ``row``'s backward sweep from ``lam(T) = c``: patterns into ``pats[:, row]``.
 
-    ``S`` (4, M) and ``T`` (M, Ks.max()) are scratch: ``T[:, i-1]`` holds a run's
+    ``S`` (4, M) and ``T`` (Ks.max(), M) are scratch: ``T[i-1]`` holds a run's
     ``P^{T i} v - v``.
     """
     M = lam.shape[0]
-    v, w, g = S[0], S[1], S[2]
+    v, w, g, acc_v = S[0], S[1], S[2], S[3]
     for i in range(M):
         lam[i] = c[i]
     k = pats.shape[0] - 1
@@ -241,14 +241,20 @@ def _sweep_row(c, src, dst, lo, hi, active, q, m, cap, Ks, coef, pats, row, lam,
                         g[src[e]] += a[e] * (w[dst[e]] - w[src[e]])
                 for i in range(M):
                     w[i] += g[i]
-                    T[i, n_terms] = w[i] - v[i]
+                    T[n_terms, i] = w[i] - v[i]
                 n_terms += 1
             cj = coef[j]
+            # lam = v + sum_t cj[t] T[t], each entry summed in the order of t (the loop
+            # over entries innermost, so that it runs on contiguous rows)
             for i in range(M):
-                acc = 0.0
-                for t in range(K):
-                    acc += cj[t] * T[i, t]
-                lam[i] = v[i] + acc
+                acc_v[i] = 0.0
+            for t in range(K):
+                c_t = cj[t]
+                row_t = T[t]
+                for i in range(M):
+                    acc_v[i] += c_t * row_t[i]
+            for i in range(M):
+                lam[i] = v[i] + acc_v[i]
             k -= 1
             if k < 0:
                 break
@@ -290,7 +296,7 @@ def grid_sweep(src, dst, lo, hi, delta, n, C):
     lam = np.empty(M)
     a = np.empty(E)
     S = np.empty((4, M))
-    T = np.empty((M, coef.shape[1]))
+    T = np.empty((coef.shape[1], M))
     for r in range(N):
         _sweep_row(C[r], src, dst, lo, hi, active, q, m, cap, Ks, coef, pats, r, lam, a, S, T)
     return pats
@@ -331,7 +337,7 @@ def grid_final_states(src, dst, lo, hi, delta, n, C, x0):
     v = np.empty(M)
     a = np.empty(E)
     S = np.empty((4, M))
-    T = np.empty((M, coef_b.shape[1]))
+    T = np.empty((coef_b.shape[1], M))
     for r in range(N):
         _sweep_row(C[r], src, dst, lo, hi, active, q, mb, cap_b, Ks_b, coef_b, pats, 0, v, a,
                    S, T)
