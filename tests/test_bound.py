@@ -216,3 +216,29 @@ def test_bad_input():
         best_response_bound(game, x, x, direction="steepest")
     with pytest.raises(ValueError, match="game"):
         best_response_bound("four-region", x, x)
+
+
+def test_the_time_budget_is_cpu_time_not_wall_time(monkeypatch):
+    """A process stopped or starved between cuts keeps its budget: wall time that passes
+    without CPU time does not end the bound (it did in an audit run under SIGSTOP), and
+    a budget of CPU time does."""
+    import itertools
+
+    import swarmocp.groundtruth._bound as bound_mod
+
+    game = so.get_case("four-region")
+    x1, x2 = so.sample_states(4, 1, seed=3)
+    r = so.solve_open_loop(game, x1[0], x2[0])
+    y = r.x2[-1]
+    ref = best_response_bound(game, x1[0], y, lower=float(r.payoffs[0]))
+    assert ref.proved
+    hours = itertools.count(0.0, 3600.0)  # an hour of wall time between any two readings
+    monkeypatch.setattr(bound_mod.time, "perf_counter", lambda: next(hours))
+    stopped = best_response_bound(game, x1[0], y, lower=float(r.payoffs[0]), max_seconds=1.0)
+    assert stopped.proved and stopped.upper == ref.upper
+    monkeypatch.undo()
+    cpu = itertools.count(0.0, 3600.0)
+    monkeypatch.setattr(bound_mod.time, "process_time", lambda: next(cpu))
+    starved = best_response_bound(game, x1[0], y, lower=float(r.payoffs[0]), tol=1e-14,
+                                  max_seconds=1.0)
+    assert "CPU time" in starved.reason

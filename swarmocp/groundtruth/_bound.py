@@ -409,7 +409,7 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
     max_cuts : int
         Budget of support cuts (each costs one exact sweep and its verification).
     max_seconds : float
-        Wall-time budget (checked between cuts).
+        Budget in CPU seconds of the process (checked between cuts).
     n_random : int, optional
         Random initial directions (default ``M``), seeded by ``seed``.
     direction : {"gradient", "normal"}
@@ -429,6 +429,8 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
         last valid polytope and says so in ``reason``).
     """
     t_start = time.perf_counter()
+    cpu_start = time.process_time()  # the budget: CPU time, so a stopped or starved process
+    # keeps it (a wall-clock budget made the certificate's kind depend on the host's load)
     if not isinstance(game, SwarmGame):
         raise ValueError(f"`game` must be a SwarmGame; got {type(game).__name__}")
     M = game.n_vertices
@@ -563,8 +565,8 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
         if state["cuts"] >= max_cuts:
             reason = f"cut budget reached ({max_cuts})"
             break
-        if time.perf_counter() - t_start > max_seconds:
-            reason = f"time budget reached ({max_seconds:g} s)"
+        if time.process_time() - cpu_start > max_seconds:
+            reason = f"time budget reached ({max_seconds:g} s of CPU time)"
             break
         n_before = len(A_rows)
         x_star = Xv[top]

@@ -84,7 +84,8 @@ class SolveOptions:
         ``M <= PROVE_AUTO_MAX_VERTICES`` (the bound's cost grows quickly with the
         dimension, docs/certificates.md).
     prove_max_seconds : float, default 20.0
-        Time budget of the bound per player.
+        Time budget of the bound per player, in CPU seconds of the process (a stopped
+        or starved process keeps its budget).
 
     The sub-records also accept a dict of their fields (converted at construction).
     """
