@@ -30,8 +30,8 @@ __all__ = ["extremal_arcs", "extremal_control", "final_state"]
 #: Up to this many vertices the sweep forms each arc's step flow ``expm(delta A^T)``
 #: (one dense ``M x M`` exponential per arc, then ``M^2`` per step); above, every step
 #: applies the series on the sparse generator (``12 (2 M + E)`` per step, no matrix).
-#: Measured on rings (200 random costates, both variants in one process): dense 28 us
-#: against sparse 40 at M = 10, 42 against 45 at 12, 59 against 51 at 14.
+#: The crossover was measured on rings, both variants in one process (benchmarks/RESULTS.md,
+#: 2026-12-21, second session).
 DENSE_MAX_M = 12
 
 

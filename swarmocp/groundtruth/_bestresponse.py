@@ -327,7 +327,6 @@ def response_objective(game: SwarmGame, x: np.ndarray, Y: np.ndarray, w: np.ndar
     return float(v[0]), G[0]
 
 
-
 def _negated(prob: _GridProblem) -> Any:
     def f(z: np.ndarray) -> tuple[float, np.ndarray]:
         v, gr = prob.evaluate(z)

@@ -64,8 +64,8 @@ VERTEX_ACCURACY = 1e-9
 
 
 #: Smallest inscribed radius at which the mean of the cut points serves as Qhull's interior
-#: point (else the Chebyshev center is solved for). On 30 four-region proofs the mean's
-#: radius was 0.09-0.6, at least 0.35 times the Chebyshev radius.
+#: point (else the Chebyshev center is solved for; benchmarks/RESULTS.md, 2026-12-21,
+#: second session, says how far inside the mean lay on four-region proofs).
 INTERIOR_RADIUS = 1e-2
 
 # --------------------------------------------------------------------------- convexity
