@@ -103,11 +103,10 @@ def install(prof: Profiler) -> None:
     from swarmocp.groundtruth import _iteration as itm
     from swarmocp.groundtruth import _solve as svm
 
-    def br_kind(game: Any, player: int, *a: Any, options: Any = None, **k: Any) -> str:
-        full = brm.BestResponseOptions.coerce(options).max_iter > 0
-        return "full BR" if full else "cheap BR"
+    def br_kind(game: Any, player: int, x0: Any, Y: Any, w: Any, starts: Any, opts: Any) -> str:
+        return "full BR" if opts.max_iter > 0 else "cheap BR"
 
-    prof.wrap(itm, "best_response", br_kind)
+    prof.wrap(itm, "_best_response", br_kind)
     prof.wrap(svm, "_candidates", lambda *a, **k: "candidates")
     # restarts: their candidates and screens (called from _certify, outside _candidates)
     prof.wrap(svm, "_candidate", lambda *a, **k: None if prof.inside("candidates")

@@ -331,3 +331,27 @@ def test_interior_point_is_deep_inside_or_the_chebyshev_center():
     zc, rc = _chebyshev(A2, b2)
     np.testing.assert_allclose(z2, zc)
     assert r2 == rc and abs(rc - 1e-3) <= 1e-9
+
+
+@pytest.mark.parametrize("name", ["ring4", "four-region"])
+def test_batched_support_cuts_equal_one_call_per_direction(name):
+    """support_cuts (the proof's cuts in one call) is verified_support row by row."""
+    from swarmocp._compiled import support as _support
+    from swarmocp.groundtruth._bound import ROUNDING_MARGIN, verified_support
+    from swarmocp.groundtruth._sweep import _max_switches, _n_steps
+
+    game = GAMES[name]()
+    g = game.graph
+    rng = np.random.default_rng(11)
+    x0 = rng.dirichlet(np.ones(game.n_vertices))
+    C = rng.normal(size=(6, game.n_vertices))
+    C -= C.mean(axis=1, keepdims=True)
+    C /= np.abs(C).max(axis=1, keepdims=True)
+    up, val, X, mg = _support.support_cuts(
+        g.sources, g.targets, g.u_min_array, g.u_max_array, g.incidence, C, x0,
+        float(game.horizon), _n_steps(game, 128), _n_steps(game, 1024), _max_switches(game),
+        ROUNDING_MARGIN)
+    for i, c in enumerate(C):
+        sv = verified_support(game, c, x0)
+        assert (up[i], val[i], mg[i]) == (sv.upper, sv.value, sv.margin)
+        np.testing.assert_array_equal(X[i], sv.state)

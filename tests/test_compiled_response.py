@@ -191,3 +191,71 @@ def test_the_start_test_is_l_bfgs_b_s_own(name):
             np.testing.assert_array_equal(res.x, u0.ravel())
         outcomes.add(stops)
     assert outcomes == {True, False}
+
+
+def _starts_reference(game, x0, Y, w, given, R, found, n_polished, n_polish):
+    """The best response's starts as its Python loop built, valued and polished them."""
+    from swarmocp.groundtruth._bestresponse import _vertex_extremals
+
+    g = game.graph
+    cands = [(t, np.clip(u, g.u_min_array, g.u_max_array)) for t, u in given]
+    grads = [response_objective(game, final_state(game, t, u, x0), Y, w)[1] for t, u in cands]
+    grads.append(response_objective(game, x0, Y, w)[1])
+    cands += [extremal_control(game, c) for c in grads]
+    cands += list(_vertex_extremals(game))
+    cands += [extremal_control(game, r) for r in R]
+    cands += found
+    raw = []
+    for t, u in cands:
+        xT = final_state(game, t, u, x0)
+        raw.append((response_objective(game, xT, Y, w)[0], t, u, xT))
+    vals = np.array([r[0] for r in raw])
+    n_given = len(given)
+    limit = len(cands) if n_polished < 0 else n_given + n_polished
+    rank = list(range(n_given)) + [int(k) + n_given
+                                   for k in np.argsort(-vals[n_given:], kind="stable")]
+    chosen = set(rank[:limit])
+    polished = [_polish_reference(game, x0, Y, w, r[1], r[2], r[0], r[3], n_polish)
+                if k in chosen and n_polish > 0 else r for k, r in enumerate(raw)]
+    return vals, polished
+
+
+@pytest.mark.parametrize("name", list(GAMES))
+@pytest.mark.parametrize("n_polished", [-1, 0, 2])
+def test_screened_starts_equal_the_python_loop(name, n_polished):
+    """screen_starts (one compiled call) builds, values and polishes the starts exactly as
+    the Python loop of the best response did: the same order, values and controls."""
+    from swarmocp._compiled import response as _response
+    from swarmocp.groundtruth._bestresponse import _padded, _vertex_table
+    from swarmocp.groundtruth._sweep import _max_switches, _n_steps
+
+    game, x0, Y, w, rng = _problem(name, 5)
+    g = game.graph
+    M, E = game.n_vertices, game.n_edges
+    times = np.r_[0.0, np.sort(rng.uniform(0, game.horizon, 2)), game.horizon]
+    given = [(times, rng.uniform(-0.5, 1.5, size=(3, E)) * g.u_max_array),  # clipped
+             extremal_control(game, rng.normal(size=M))]
+    R = rng.normal(size=(2, M))
+    found = [extremal_control(game, rng.normal(size=M)) for _ in range(2)]
+    clear_memo()
+    vals, pv, PX, PT, PU, PK = _response.screen_starts(
+        g.sources, g.targets, g.u_min_array, g.u_max_array, float(game.horizon),
+        _n_steps(game, 128), _max_switches(game), x0, Y, w, float(game.alpha),
+        *_padded(given, E), *_vertex_table(game), R, *_padded(found, E), n_polished, 4)
+    ref_vals, ref = _starts_reference(game, x0, Y, w, given, R, found, n_polished, 4)
+    assert len(vals) == len(ref) == 2 + 3 + M + 2 + 2
+    np.testing.assert_array_equal(vals, ref_vals)
+    for k, (v, t, u, xT) in enumerate(ref):
+        assert pv[k] == v
+        np.testing.assert_array_equal(PX[k], xT)
+        np.testing.assert_array_equal(PT[k, :PK[k] + 1], t)
+        np.testing.assert_array_equal(PU[k, :PK[k]], u)
+    polished = int(np.sum(pv > vals))
+    assert polished >= 1 if n_polished else polished <= 2  # the given ones are polished
+
+
+def test_no_random_start_draws_nothing_and_the_draws_are_the_loop_s():
+    """``n_random`` rows drawn at once are the draws of ``n_random`` calls of size M."""
+    a = np.random.default_rng(7).normal(size=(3, 4))
+    rng = np.random.default_rng(7)
+    np.testing.assert_array_equal(a, np.stack([rng.normal(size=4) for _ in range(3)]))

@@ -22,7 +22,7 @@ def test_profiled_solve_equals_the_plain_one_and_phases_add_up() -> None:
     X1, X2 = so.sample_states(5, 1, seed=3)
     brm.clear_memo()
     plain = so.solve_open_loop(game, X1[0], X2[0])
-    originals = (itm.best_response, brm.costate_search, brm.minimize)
+    originals = (itm._best_response, brm.costate_search, brm.minimize)
     prof = ps.Profiler()
     ps.install(prof)
     try:
@@ -32,7 +32,7 @@ def test_profiled_solve_equals_the_plain_one_and_phases_add_up() -> None:
         total = time.perf_counter() - t0
     finally:
         prof.unwrap()
-    assert (itm.best_response, brm.costate_search, brm.minimize) == originals
+    assert (itm._best_response, brm.costate_search, brm.minimize) == originals
     assert profiled.status == plain.status
     np.testing.assert_array_equal(profiled.payoffs, plain.payoffs)
     ph = ps.phases(prof.t, total)

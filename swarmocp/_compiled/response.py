@@ -2,10 +2,14 @@
 certificates").
 
 Player ``i``'s best response maximizes ``phi(x(T))`` (:func:`.payoff.mixture`) over its
-reachable set. Three loops of the search run thousands of times per solve:
+reachable set. Four loops of the search run thousands of times per solve:
 
 - :func:`polish`: replace a control by the exact bang-bang extremal of its own payoff
   gradient while that improves the payoff;
+- :func:`screen_starts`: the starts of a best response (the given controls, the
+  extremals of their payoff gradients and of the initial state's, tabulated and random
+  extremals, the global search's finds), their exact payoffs, and the polishing of the
+  given ones and of the best others;
 - :func:`fixed_point_paths`: the map ``c <- grad phi(X(c))`` from several terminal
   costates, with Anderson acceleration on the point where the gradient is taken;
 - :func:`grid_objective`: ``phi`` and its exact gradient for controls on a fixed grid
@@ -24,7 +28,7 @@ from .gradient import grid_forward, grid_gradient
 from .payoff import mixture
 from .sweep import extremal_control, final_state
 
-__all__ = ["fixed_point_paths", "grid_objective", "polish"]
+__all__ = ["fixed_point_paths", "grid_objective", "polish", "screen_starts"]
 
 _EPS = float(np.finfo(np.float64).eps)
 
@@ -51,6 +55,110 @@ def polish(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, times, u
         else:
             break
     return val, times, u, xT
+
+
+@kernel
+def _put(PT, PU, PK, i, t, u):
+    K = u.shape[0]
+    PK[i] = K
+    for k in range(K + 1):
+        PT[i, k] = t[k]
+    for k in range(K):
+        PU[i, k] = u[k]
+
+
+@kernel
+def screen_starts(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, GT, GU, GK,
+                  VT, VU, VK, R, FT, FU, FK, n_polished, n_polish):
+    """The starts of a best response, their exact payoffs, the chosen ones polished.
+
+    Controls come padded: ``XT`` (n, Kmax + 1) times, ``XU`` (n, Kmax, E) rates, ``XK``
+    (n,) arcs of each. The starts, in this order: the given controls ``G*`` (clipped to
+    ``[lo, hi]``); the extremal controls of ``grad phi`` at each given control's final
+    state and at ``x0``; the tabulated controls ``V*``; the extremals of the rows of ``R``;
+    the controls ``F*``. Each is valued exactly (:func:`.sweep.final_state`,
+    :func:`.payoff.mixture`); the given ones and the ``n_polished`` best others (by value,
+    earlier first on ties; ``n_polished < 0``: all) are polished (:func:`polish`, up to
+    ``n_polish`` rounds; none when ``n_polish <= 0``).
+
+    Returns ``(values, polished values, final states, PT, PU, PK)``: per start its payoff
+    before polishing (N,), after (N,; the same where not polished), its final state
+    (N, M) and its control (padded as above), after polishing.
+    """
+    M = x0.shape[0]
+    E = src.shape[0]
+    nG = GK.shape[0]
+    cand_t = []
+    cand_u = []
+    grads = []
+    for g in range(nG):
+        K = GK[g]
+        t = GT[g, :K + 1].copy()
+        u = np.empty((K, E))
+        for k in range(K):
+            for e in range(E):
+                u[k, e] = min(max(GU[g, k, e], lo[e]), hi[e])
+        cand_t.append(t)
+        cand_u.append(u)
+        grads.append(_phi(final_state(src, tgt, t, u, x0), Y, w, alpha)[1])
+    grads.append(_phi(x0.copy(), Y, w, alpha)[1])
+    for c in grads:
+        t, u = extremal_control(src, tgt, lo, hi, c, T, n_steps, max_switches)
+        cand_t.append(t)
+        cand_u.append(u)
+    for j in range(VK.shape[0]):
+        cand_t.append(VT[j, :VK[j] + 1].copy())
+        cand_u.append(VU[j, :VK[j]].copy())
+    for j in range(R.shape[0]):
+        t, u = extremal_control(src, tgt, lo, hi, R[j].copy(), T, n_steps, max_switches)
+        cand_t.append(t)
+        cand_u.append(u)
+    for j in range(FK.shape[0]):
+        cand_t.append(FT[j, :FK[j] + 1].copy())
+        cand_u.append(FU[j, :FK[j]].copy())
+    N = len(cand_t)
+    vals = np.empty(N)
+    X = np.empty((N, M))
+    for i in range(N):
+        xT = final_state(src, tgt, cand_t[i], cand_u[i], x0)
+        vals[i] = _phi(xT, Y, w, alpha)[0]
+        X[i] = xT
+    # the given starts and the n_polished best others (numpy's stable argsort of -vals:
+    # larger first, earlier first on ties, NaN last)
+    chosen = np.zeros(N, np.bool_)
+    for g in range(nG):
+        chosen[g] = True
+    n_more = N - nG if n_polished < 0 else min(n_polished, N - nG)
+    for _ in range(n_more):
+        pick = -1
+        for i in range(nG, N):
+            if chosen[i]:
+                continue
+            if pick < 0 or (not np.isnan(vals[i])
+                            and (np.isnan(vals[pick]) or vals[i] > vals[pick])):
+                pick = i
+        chosen[pick] = True
+    pv = vals.copy()
+    out_t = []
+    out_u = []
+    for i in range(N):
+        t, u = cand_t[i], cand_u[i]
+        if chosen[i] and n_polish > 0:
+            v2, t, u, x2 = polish(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha,
+                                  t, u, vals[i], X[i].copy(), n_polish)
+            pv[i] = v2
+            X[i] = x2
+        out_t.append(t)
+        out_u.append(u)
+    Kmax = 0
+    for i in range(N):
+        Kmax = max(Kmax, out_u[i].shape[0])
+    PT = np.zeros((N, Kmax + 1))
+    PU = np.zeros((N, Kmax, E))
+    PK = np.empty(N, np.int64)
+    for i in range(N):
+        _put(PT, PU, PK, i, out_t[i], out_u[i])
+    return vals, pv, X, PT, PU, PK
 
 
 @kernel

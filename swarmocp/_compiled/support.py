@@ -22,7 +22,7 @@ from ._jit import kernel
 from .bound import arc_violation, costates
 from .sweep import extremal_control, final_state
 
-__all__ = ["arc_arrays", "certify_control", "verified_support"]
+__all__ = ["arc_arrays", "certify_control", "support_cuts", "verified_support"]
 
 
 @kernel
@@ -121,3 +121,23 @@ def verified_support(src, tgt, lo, hi, D, c, x0, T, n_steps, n_steps_fine, max_s
     if out[0] < best[0]:
         return out
     return best
+
+
+@kernel
+def support_cuts(src, tgt, lo, hi, D, C, x0, T, n_steps, n_steps_fine, max_switches,
+                 rounding):
+    """:func:`verified_support` of every row of ``C`` (n, M), rows already normalized by
+    the caller: ``(upper (n,), value (n,), states (n, M), margin (n,))``."""
+    n, M = C.shape
+    upper = np.empty(n)
+    value = np.empty(n)
+    states = np.empty((n, M))
+    margin = np.empty(n)
+    for i in range(n):
+        up, val, xT, mg, _ = verified_support(src, tgt, lo, hi, D, C[i].copy(), x0, T,
+                                              n_steps, n_steps_fine, max_switches, rounding)
+        upper[i] = up
+        value[i] = val
+        states[i] = xT
+        margin[i] = mg
+    return upper, value, states, margin

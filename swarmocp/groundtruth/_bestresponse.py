@@ -302,6 +302,39 @@ def _vertex_extremals(game: SwarmGame) -> tuple[tuple[np.ndarray, np.ndarray], .
     return tuple(out)
 
 
+def _padded(controls: list[tuple[np.ndarray, np.ndarray]], n_edges: int
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Controls ``(times (K+1,), u (K, E))`` as the kernels' padded arrays ``(n, Kmax + 1)``,
+    ``(n, Kmax, E)`` and their arc counts ``(n,)``."""
+    kmax = max((u.shape[0] for _, u in controls), default=0)
+    PT = np.zeros((len(controls), kmax + 1))
+    PU = np.zeros((len(controls), kmax, n_edges))
+    PK = np.empty(len(controls), dtype=np.int64)
+    for i, (t, u) in enumerate(controls):
+        K = u.shape[0]
+        PT[i, :K + 1] = t
+        PU[i, :K] = u
+        PK[i] = K
+    return PT, PU, PK
+
+
+class _NoRows(dict):
+    """``_NO_ROWS[M]``: an empty (0, M) float array (no random directions), one per ``M``."""
+
+    def __missing__(self, M: int) -> np.ndarray:
+        self[M] = np.zeros((0, M))
+        return self[M]
+
+
+_NO_ROWS = _NoRows()
+
+
+@lru_cache(maxsize=64)
+def _vertex_table(game: SwarmGame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_vertex_extremals` as padded arrays (:func:`_padded`; cached per game)."""
+    return _padded(list(_vertex_extremals(game)), game.n_edges)  # writeable: one signature
+
+
 def _opponents(game: SwarmGame, y: np.ndarray, weights: np.ndarray | None
                ) -> tuple[np.ndarray, np.ndarray]:
     Y = np.atleast_2d(np.asarray(y, dtype=float))
@@ -471,30 +504,35 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
     opts = BestResponseOptions.coerce(options)
     if fields:
         opts = BestResponseOptions.coerce({**dataclasses.asdict(opts), **fields})
+    return _best_response(game, player, _plain(x0), _plain(Y), _plain(w), starts or [], opts)
+
+
+def _best_response(game: SwarmGame, player: int, x0: np.ndarray, Y: np.ndarray, w: np.ndarray,
+                   starts: list[tuple[np.ndarray, np.ndarray]], opts: BestResponseOptions
+                   ) -> BestResponse:
+    """:func:`best_response` on validated inputs: ``x0`` (M,) a density, ``Y`` (J, M) and
+    ``w`` (J,) the opponent's final states and probabilities, all C-contiguous float arrays
+    (the solver's own loops call this, once their inputs are checked)."""
     n_intervals, n_local, n_random = opts.n_intervals, opts.n_local, opts.n_random
     max_iter, n_polish, n_polished, seed = (opts.max_iter, opts.n_polish, opts.n_polished,
                                             opts.seed)
     T = game.horizon
     g = game.graph
     M = game.n_vertices
-    # ---- starts: (times, u)
-    cands: list[tuple[np.ndarray, np.ndarray]] = []
-    for t_s, u_s in starts or []:
-        t_s = np.asarray(t_s, dtype=float)
-        u_s = np.clip(np.asarray(u_s, dtype=float), g.u_min_array, g.u_max_array)
-        cands.append((t_s, u_s))
-    n_given = len(cands)
-    grads = []
-    for t_s, u_s in cands:
-        grads.append(_objective(game, _value(game, x0, Y, w, t_s, u_s)[1], Y, w)[1])
-    grads.append(_objective(game, x0, Y, w)[1])
-    for c in grads:
-        cands.append(extremal_control(game, c))
-    cands.extend(_vertex_extremals(game))
-    rng = np.random.default_rng(seed)
-    for _ in range(n_random):
-        cands.append(extremal_control(game, rng.normal(size=M)))
+    # ---- starts: the given controls, the extremals of their payoff gradients and of x0's,
+    # the tabulated vertex extremals, random extremals and the global search's finds, valued
+    # and the chosen ones polished in one compiled call (_compiled.response.screen_starts)
+    given = [(np.asarray(t_s, dtype=float), np.asarray(u_s, dtype=float))
+             for t_s, u_s in starts]
+    n_given = len(given)
+    # the same draws as n_random calls of size M (no generator where none is drawn)
+    R = np.random.default_rng(seed).normal(size=(n_random, M)) if n_random else _NO_ROWS[M]
+    found_controls: list[tuple[np.ndarray, np.ndarray]] = []
     if max_iter > 0 and opts.global_search:
+        grads = [_objective(game, _value(game, x0, Y, w, t_s,
+                                         np.clip(u_s, g.u_min_array, g.u_max_array))[1],
+                            Y, w)[1] for t_s, u_s in given]
+        grads.append(_objective(game, x0, Y, w)[1])
         size = opts.bank_size or min(opts.bank_per_vertex_squared * M * M, BANK_MAX,
                                      int(BANK_FLOP_BUDGET / M ** 3))
         bank = direction_bank(game, size, seed)
@@ -506,23 +544,24 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
         found = costate_search(game, x0, Y, w, bank=bank, n_basins=n_basins,
                                n_iter=opts.n_fixed_point, directions=[*grads, *Y],
                                n_refined=refined)
-        cands.extend((t_s, u_s) for _, t_s, u_s, _ in found)
-    vals: list[float] = []
-    raw = []
-    for t_s, u_s in cands:
-        v, xT = _value(game, x0, Y, w, t_s, u_s)
-        vals.append(v)
-        raw.append((v, t_s, u_s, xT))
+        found_controls = [(t_s, u_s) for _, t_s, u_s, _ in found]
     # polish the given starts and the best n_polished others (default: all; with the global
     # search, whose fixed-point refinement is the same map, the best GLOBAL_POLISHED others)
     if n_polished is None and max_iter > 0 and opts.global_search:
         n_polished = GLOBAL_POLISHED
-    limit = len(cands) if n_polished is None else n_given + n_polished
-    rank = list(range(n_given)) + [int(k) for k in np.argsort(-np.array(vals[n_given:]),
+    VT, VU, VK = _vertex_table(game)
+    vals_a, pv, PX, PT, PU, PK = _response.screen_starts(
+        g.sources, g.targets, g.u_min_array, g.u_max_array, float(T), _n_steps(game, 128),
+        _max_switches(game), x0, Y, w, float(game.alpha), *_padded(given, g.n_edges), VT, VU,
+        VK, R, *_padded(found_controls, g.n_edges),
+        -1 if n_polished is None else int(n_polished), int(n_polish))
+    vals = [float(v) for v in vals_a]
+    polished = [(float(pv[k]), PT[k, :PK[k] + 1], PU[k, :PK[k]], PX[k])
+                for k in range(pv.size)]
+    limit = len(polished) if n_polished is None else n_given + n_polished
+    rank = list(range(n_given)) + [int(k) for k in np.argsort(-vals_a[n_given:],
                                                                 kind="stable") + n_given]
     chosen = set(rank[:limit])
-    polished = [_polish(game, x0, Y, w, r[1], r[2], r[0], r[3], n_polish) if k in chosen else r
-                for k, r in enumerate(raw)]
     pv = np.array([p[0] for p in polished])
     best = polished[int(np.argmax(pv))]
     # local optimization from the given starts, then the best distinct polished others (an
@@ -532,8 +571,8 @@ def best_response(game: SwarmGame, player: int, x_own_0: np.ndarray,
     for k in ranked:
         if len(order) >= max(n_local, n_given):
             break
-        if k in order or any(np.max(np.abs(polished[k][3] - polished[j][3])) < 1e-9
-                             for j in order):
+        if k in order or (order and bool(np.any(np.max(np.abs(PX[order] - PX[k]), axis=1)
+                                                < 1e-9))):
             continue
         order.append(k)
     for k in ranked:  # fill up if final states coincide

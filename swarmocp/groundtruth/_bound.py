@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import linprog
@@ -359,6 +360,22 @@ class BoundResult:
         return self.upper - self.reference
 
 
+@lru_cache(maxsize=32)
+def _affine_basis(M: int) -> np.ndarray:
+    """``V`` (M, M-1): an orthonormal basis of the simplex's tangent space (read-only)."""
+    V = np.linalg.svd(np.eye(M) - 1.0 / M)[0][:, : M - 1]
+    V.setflags(write=False)
+    return V
+
+
+@lru_cache(maxsize=32)
+def _random_directions(seed: int, n: int, M: int) -> np.ndarray:
+    """The bound's ``n`` random initial directions (M,), seeded (read-only)."""
+    R = np.random.default_rng(seed).normal(size=(n, M))
+    R.setflags(write=False)
+    return R
+
+
 def _check_int(value: object, name: str, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
         raise ValueError(f"`{name}` must be an integer >= {minimum}; got {value!r}")
@@ -467,41 +484,56 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
     alpha = game.alpha
 
     # coordinates of the affine hull: x = 1/M + V z, V (M, M-1) orthonormal, V^T 1 = 0
-    V = np.linalg.svd(np.eye(M) - 1.0 / M)[0][:, : M - 1]
+    V = _affine_basis(M)
     A_rows = [-V[k] for k in range(M)]  # x_k >= 0  <=>  -V_k . z <= 1/M
     b_rows = [1.0 / M] * M
     lip = 1.0 + 2.0 * alpha  # |grad phi|_inf on the simplex (l1 Lipschitz constant)
     state = {"lower": -math.inf, "x": x0.copy(), "margin": 0.0, "cuts": 0}
     points: list[np.ndarray] = []
+    g = game.graph
+    x0c = np.ascontiguousarray(x0, dtype=float)
 
     def grad(x: np.ndarray) -> np.ndarray:
         return response_objective(game, x, Y, w)[1]
 
-    def add_cut(c: np.ndarray) -> SupportValue | None:
-        c = np.asarray(c, dtype=float) - float(np.mean(c))
-        nrm = float(np.abs(c).max())
-        if not np.isfinite(nrm) or nrm <= 1e-14:
-            return None
-        c = c / nrm
-        sv = verified_support(game, c, x0)
-        A_rows.append(c @ V)
-        b_rows.append(sv.upper)
-        state["cuts"] += 1
-        state["margin"] = max(state["margin"], sv.margin)
-        points.append(sv.state)
-        val = float(response_objective(game, sv.state, Y, w)[0])
-        if val > state["lower"]:
-            state["lower"], state["x"] = val, sv.state
-        return sv
+    def add_cuts(cs: list[np.ndarray]) -> list[bool]:
+        """Add the verified support cut of each direction (normalized: mean 0, max |c| 1),
+        all in one compiled call; per direction, whether it was one (not ~0 or NaN)."""
+        rows, added = [], []
+        for c in cs:
+            c = np.asarray(c, dtype=float) - float(np.mean(c))
+            nrm = float(np.abs(c).max())
+            ok = bool(np.isfinite(nrm) and nrm > 1e-14)
+            added.append(ok)
+            if ok:
+                rows.append(c / nrm)
+        if not rows:
+            return added
+        C = np.array(rows)
+        uppers, _, states, margins = _support.support_cuts(
+            g.sources, g.targets, g.u_min_array, g.u_max_array, g.incidence, C, x0c,
+            float(game.horizon), _n_steps(game, 128), _n_steps(game, 8 * 128),
+            _max_switches(game), ROUNDING_MARGIN)
+        vals = mixture_objective(game, states, Y, w)[0]
+        for i, c in enumerate(rows):
+            A_rows.append(c @ V)
+            b_rows.append(float(uppers[i]))
+            state["cuts"] += 1
+            state["margin"] = max(state["margin"], float(margins[i]))
+            points.append(states[i])
+            if vals[i] > state["lower"]:
+                state["lower"], state["x"] = float(vals[i]), states[i]
+        return added
 
-    rng = np.random.default_rng(seed)
+    def add_cut(c: np.ndarray) -> bool:
+        return add_cuts([c])[0]
+
     initial = [np.eye(M)[k] for k in range(M)] + [-np.eye(M)[k] for k in range(M)]
     if candidate_state is not None:
         initial.append(grad(candidate_state))
     initial.append(grad(x0))
-    initial.extend(rng.normal(size=(n_random, M)))
-    for c in initial:
-        add_cut(c)
+    initial.extend(_random_directions(seed, n_random, M))
+    add_cuts(initial)
 
     history: list[tuple[int, float, float]] = []
     interior: np.ndarray | None = None
@@ -575,14 +607,14 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
             c = grad(x_star)
         else:
             c = x_star - np.mean(points, axis=0)
-        sv = add_cut(c)
-        cut_depth = -math.inf if sv is None else float(A_rows[-1] @ z_star - b_rows[-1] - relax)
-        if sv is None or cut_depth <= 1e-13:
-            if direction == "normal" and sv is not None:
-                sv = add_cut(grad(x_star))  # fall back to the gradient cut
-                cut_depth = -math.inf if sv is None else float(A_rows[-1] @ z_star
-                                                               - b_rows[-1] - relax)
-            if sv is None or cut_depth <= 1e-13:
+        cut = add_cut(c)
+        cut_depth = -math.inf if not cut else float(A_rows[-1] @ z_star - b_rows[-1] - relax)
+        if not cut or cut_depth <= 1e-13:
+            if direction == "normal" and cut:
+                cut = add_cut(grad(x_star))  # fall back to the gradient cut
+                cut_depth = -math.inf if not cut else float(A_rows[-1] @ z_star
+                                                            - b_rows[-1] - relax)
+            if not cut or cut_depth <= 1e-13:
                 reason = "stalled: the cut at the maximizing vertex does not remove it"
                 break
         # further cuts this round at the next-best vertices that the new cuts leave and

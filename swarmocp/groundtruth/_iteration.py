@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 
 from ..game import SwarmGame
-from ._bestresponse import BestResponseOptions, best_response
+from ._bestresponse import BestResponseOptions, _best_response
+from ._costate import _plain
 from ._strategy import Strategy
 
 __all__ = ["ITERATION_MESSAGES", "SAME_STATE_ATOL", "IterationOutcome", "IterationStatus",
@@ -135,6 +136,12 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
     above ``tol``); otherwise the full round runs as without ``verify``.
     """
     move_tol = tol / 10 if move_tol is None else move_tol
+    x1_0 = _plain(game.validate_state(x1_0, "x1_0"))  # once: the rounds use them as they are
+    x2_0 = _plain(game.validate_state(x2_0, "x2_0"))
+    if x1_0.ndim != 1 or x2_0.ndim != 1:
+        raise ValueError(f"`x1_0` and `x2_0` must be single densities of shape (M,); got shapes "
+                         f"{x1_0.shape} and {x2_0.shape}")
+    one = np.ones(1)
     full_opts = BestResponseOptions.coerce(br_options)
     cheap_opts = full_opts.replace(max_iter=0, n_polished=2)
     use_cheap = cheap_rounds and full_opts.max_iter != 0
@@ -156,7 +163,8 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
     for rnd in range(1, max_rounds + 1):
         opts = cheap_opts if cheap else full_opts
         J = _payoff(game, s1.final, s2.final)
-        r1 = best_response(game, 1, x1_0, s2.final, starts=[(s1.times, s1.u)], options=opts)
+        r1 = _best_response(game, 1, x1_0, _plain(s2.final[None, :]), one, [(s1.times, s1.u)],
+                            opts)
         n_br += 1
         gains[0] = r1.payoff - J[0]
         if not np.isfinite(r1.payoff):
@@ -170,7 +178,8 @@ def iterate_best_responses(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray,
             if pool_index(pool1, s1) < 0:
                 pool1.append(s1)
         J = _payoff(game, s1.final, s2.final)
-        r2 = best_response(game, 2, x2_0, s1.final, starts=[(s2.times, s2.u)], options=opts)
+        r2 = _best_response(game, 2, x2_0, _plain(s1.final[None, :]), one, [(s2.times, s2.u)],
+                            opts)
         n_br += 1
         gains[1] = r2.payoff - J[1]
         if not np.isfinite(r2.payoff):
