@@ -119,8 +119,7 @@ def install(prof: Profiler) -> None:
     prof.wrap(csm, "_grid_stage", inner("grid stage"))
     prof.wrap(brm, "_polish", inner("polish"))
     prof.wrap(brm, "minimize", inner("L-BFGS"))
-    for mod in (brm, csm):
-        prof.wrap(mod, "extremal_control", lambda *a, **k: "exact sweeps")
+    prof.wrap(brm, "extremal_control", lambda *a, **k: "exact sweeps")
 
 
 def phases(t: dict[str, float], total: float) -> dict[str, float]:

@@ -52,9 +52,10 @@ import math
 import numpy as np
 
 from ._jit import kernel
+from .payoff import mixture
 
 __all__ = ["MAX_RUN", "MAX_RUN_BACK", "TAIL", "grid_final_states", "grid_flows",
-           "grid_forward", "grid_sweep", "order", "series_table", "uniform_rate"]
+           "grid_forward", "grid_stage", "grid_sweep", "order", "series_table", "uniform_rate"]
 
 #: Bound of a truncated series' tail (relative to the vector's norm, per application).
 TAIL = 1e-17
@@ -407,3 +408,125 @@ def grid_flows(src, dst, lo, hi, delta, pats, n_vertices):
             for col in range(M):
                 F[r, i, col] = X[i, col]
     return F
+
+
+@kernel
+def _bits_equal(X, a, b):
+    """Whether rows ``a`` and ``b`` of ``X`` are equal bit for bit (as their bytes)."""
+    ra = X[a].view(np.int64)
+    rb = X[b].view(np.int64)
+    for i in range(ra.shape[0]):
+        if ra[i] != rb[i]:
+            return False
+    return True
+
+
+@kernel
+def grid_stage(src, dst, lo, hi, delta, n, C, x0, Y, w, alpha, n_it):
+    """The grid stage of the best-response search: every row of ``C`` (N, M) iterated by
+    ``c <- grad phi(X(c))`` (``X``: :func:`grid_final_states`, ``phi``:
+    :func:`.payoff.mixture`) for at most ``n_it`` iterations.
+
+    A row leaves the batch when its final state moves by at most ``1e-13`` (max norm), or
+    when it equals, bit for bit, the state of an earlier moving row of the same iteration
+    (its *leader*): from there its path is the leader's, whose later values and states it
+    takes. Returns each row's best value (the first of the largest; NaN counts as
+    ``-inf``) and its state: ``(values (N,), states (N, M))``, bit for bit those of the
+    loop that sweeps every live row at every iteration (tests/test_compiled_grid.py).
+    """
+    N, M = C.shape
+    E = src.shape[0]
+    n_it = max(n_it, 1)
+    q = uniform_rate(src, hi, M)
+    mb, cap_b, Ks_b, coef_b = series_table(q, delta, n, MAX_RUN_BACK)
+    mf, cap_f, Ks_f, coef_f = series_table(q, delta, n, MAX_RUN)
+    active = np.empty(E, dtype=np.bool_)
+    for e in range(E):
+        active[e] = hi[e] > lo[e]
+    pats = np.zeros((n, 1, E), dtype=np.bool_)
+    v = np.empty(M)
+    a = np.empty(E)
+    S = np.empty((4, M))
+    T = np.empty((coef_b.shape[1], M))
+    values = np.full((N, n_it), -np.inf)
+    states = np.zeros((N, n_it, M))
+    Cw = C.copy()
+    Z = np.full((N, M), np.nan)
+    live = np.arange(N)
+    n_live = N
+    f_row = np.empty(N, np.int64)
+    f_lead = np.empty(N, np.int64)
+    f_it = np.empty(N, np.int64)
+    n_f = 0
+    X = np.empty((N, M))
+    lead_of = np.empty(N, np.int64)  # per live position: the position it follows, or -1
+    for it in range(n_it):
+        for p in range(n_live):
+            r = live[p]
+            _sweep_row(Cw[r], src, dst, lo, hi, active, q, mb, cap_b, Ks_b, coef_b, pats, 0,
+                       v, a, S, T)
+            _forward_row(x0, src, dst, lo, hi, q, mf, cap_f, Ks_f, coef_f, pats, 0, v, a, S)
+            for i in range(M):
+                X[p, i] = v[i]
+        vals, G = mixture(X[:n_live], Y, w, alpha)
+        n_keep = 0
+        for p in range(n_live):
+            r = live[p]
+            values[r, it] = vals[p]
+            d = 0.0
+            nan = False
+            for i in range(M):
+                states[r, it, i] = X[p, i]
+                diff = abs(X[p, i] - Z[r, i])
+                if np.isnan(diff):
+                    nan = True
+                elif diff > d:
+                    d = diff
+            moved = nan or not (d <= 1e-13)
+            for i in range(M):
+                Z[r, i] = X[p, i]
+                Cw[r, i] = G[p, i]
+            lead_of[p] = -2  # -2: stopped, -1: a leader, else the leader's position
+            if moved:
+                lead_of[p] = -1
+                for p2 in range(p):
+                    if lead_of[p2] == -1 and _bits_equal(X, p, p2):
+                        lead_of[p] = p2
+                        break
+            if lead_of[p] >= 0:
+                f_row[n_f] = r
+                f_lead[n_f] = live[lead_of[p]]
+                f_it[n_f] = it
+                n_f += 1
+            elif lead_of[p] == -1:
+                n_keep += 1
+        k = 0
+        for p in range(n_live):
+            if lead_of[p] == -1:
+                live[k] = live[p]
+                k += 1
+        n_live = n_keep
+        if n_live == 0:
+            break
+    for f in range(n_f - 1, -1, -1):  # a leader's own later merges are filled first
+        r, ld, it = f_row[f], f_lead[f], f_it[f]
+        for j in range(it + 1, n_it):
+            values[r, j] = values[ld, j]
+            for i in range(M):
+                states[r, j, i] = states[ld, j, i]
+    best_v = np.empty(N)
+    best_x = np.empty((N, M))
+    for r in range(N):
+        first = 0
+        top = -np.inf
+        for j in range(n_it):
+            x = values[r, j]
+            if np.isnan(x):
+                x = -np.inf
+            if j == 0 or x > top:
+                top = x
+                first = j
+        best_v[r] = top
+        for i in range(M):
+            best_x[r, i] = states[r, first, i]
+    return best_v, best_x

@@ -68,6 +68,30 @@ def _put(PT, PU, PK, i, t, u):
 
 
 @kernel
+def _memo_extremal(src, tgt, lo, hi, c, T, n_steps, max_switches, memo_c, memo_t, memo_u):
+    """:func:`.sweep.extremal_control` of ``c``, or the control a sweep of the same costate
+    (bit for bit) gave before: ``memo_c[:len(memo_t)]`` with ``memo_t``, ``memo_u``."""
+    M = c.shape[0]
+    cb = c.view(np.int64)
+    for q in range(len(memo_t)):
+        mb = memo_c[q].view(np.int64)
+        same = True
+        for m in range(M):
+            if mb[m] != cb[m]:
+                same = False
+                break
+        if same:
+            return memo_t[q], memo_u[q]
+    t, u = extremal_control(src, tgt, lo, hi, c, T, n_steps, max_switches)
+    q = len(memo_t)
+    if q < memo_c.shape[0]:
+        memo_c[q] = c
+        memo_t.append(t)
+        memo_u.append(u)
+    return t, u
+
+
+@kernel
 def screen_starts(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, GT, GU, GK,
                   VT, VU, VK, R, FT, FU, FK, n_polished, n_polish):
     """The starts of a best response, their exact payoffs, the chosen ones polished.
@@ -102,8 +126,17 @@ def screen_starts(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, G
         cand_u.append(u)
         grads.append(_phi(final_state(src, tgt, t, u, x0), Y, w, alpha)[1])
     grads.append(_phi(x0.copy(), Y, w, alpha)[1])
+    # the extremal controls met (one sweep per distinct costate, bit for bit: a given
+    # start's first polishing round sweeps the costate of its gradient start again)
+    memo_c = np.empty((len(grads) + max(n_polish, 0) * (nG + VK.shape[0] + R.shape[0]
+                                                        + FK.shape[0] + len(grads)), M))
+    memo_t = [np.empty(0)]
+    memo_u = [np.empty((0, E))]
+    memo_t.clear()
+    memo_u.clear()
     for c in grads:
-        t, u = extremal_control(src, tgt, lo, hi, c, T, n_steps, max_switches)
+        t, u = _memo_extremal(src, tgt, lo, hi, c, T, n_steps, max_switches, memo_c, memo_t,
+                              memo_u)
         cand_t.append(t)
         cand_u.append(u)
     for j in range(VK.shape[0]):
@@ -143,11 +176,21 @@ def screen_starts(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, G
     out_u = []
     for i in range(N):
         t, u = cand_t[i], cand_u[i]
-        if chosen[i] and n_polish > 0:
-            v2, t, u, x2 = polish(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha,
-                                  t, u, vals[i], X[i].copy(), n_polish)
-            pv[i] = v2
-            X[i] = x2
+        if chosen[i] and n_polish > 0:  # as polish(), its sweeps through the memo
+            val = vals[i]
+            xT = X[i].copy()
+            for _ in range(n_polish):
+                c = _phi(xT, Y, w, alpha)[1]
+                t2, u2 = _memo_extremal(src, tgt, lo, hi, c, T, n_steps, max_switches,
+                                        memo_c, memo_t, memo_u)
+                x2 = final_state(src, tgt, t2, u2, x0)
+                v2 = _phi(x2, Y, w, alpha)[0]
+                if v2 > val + 1e-15:
+                    t, u, val, xT = t2, u2, v2, x2
+                else:
+                    break
+            pv[i] = val
+            X[i] = xT
         out_t.append(t)
         out_u.append(u)
     Kmax = 0
@@ -172,8 +215,9 @@ def fixed_point_paths(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alph
     (of any path) reached. With ``anderson > 0`` the point ``z`` is extrapolated from the
     last ``anderson + 1`` pairs (least squares, numpy's default cutoff); a sweep whose value
     is below the path's best restarts from the best point. Returns ``(values (S,),
-    costates (S, M), states (S, M))``: each path's best value, the costate whose extremal
-    control reached it and that control's final state.
+    costates (S, M), states (S, M), PT, PU, PK)``: each path's best value, the costate
+    whose extremal control reached it, that control's final state, and the control itself
+    (padded: times (S, Kmax + 1), rates (S, Kmax, E), arcs (S,)).
     """
     S, M = C0.shape
     n_it = max(n_iter, 1)
@@ -182,6 +226,8 @@ def fixed_point_paths(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alph
     best_v = np.full(S, -np.inf)
     best_c = np.zeros((S, M))
     best_x = np.zeros((S, M))
+    best_t = [np.zeros(2) for _ in range(S)]
+    best_u = [np.zeros((1, src.shape[0])) for _ in range(S)]
     Hz = np.empty((anderson + 1, M))
     Hg = np.empty((anderson + 1, M))
     for s in range(S):
@@ -200,6 +246,8 @@ def fixed_point_paths(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alph
                 best_v[s] = v
                 best_c[s] = c
                 best_x[s] = xT
+                best_t[s] = t
+                best_u[s] = u
             if have_z:
                 d = 0.0
                 for m in range(M):
@@ -244,7 +292,15 @@ def fixed_point_paths(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alph
                     z_is_x = False
             have_z = True
             c = gr.copy() if z_is_x else _phi(z, Y, w, alpha)[1]
-    return best_v, best_c, best_x
+    Kmax = 0
+    for s in range(S):
+        Kmax = max(Kmax, best_u[s].shape[0])
+    PT = np.zeros((S, Kmax + 1))
+    PU = np.zeros((S, Kmax, src.shape[0]))
+    PK = np.empty(S, np.int64)
+    for s in range(S):
+        _put(PT, PU, PK, s, best_t[s], best_u[s])
+    return best_v, best_c, best_x, PT, PU, PK
 
 
 @kernel

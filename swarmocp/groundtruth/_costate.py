@@ -44,16 +44,17 @@ payoffs, the proved bound (:mod:`swarmocp.groundtruth._bound`) check it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from .._compiled import payoff as _payoff
 from .._compiled import response as _response
-from .._compiled.grid import grid_final_states, grid_flows, grid_forward, grid_sweep
+from .._compiled.grid import grid_final_states, grid_flows, grid_forward, grid_stage, grid_sweep
 from .._compiled.screen import distinct_rows
 from .._pwc import compress
 from ..game import SwarmGame
-from ._sweep import _max_switches, _n_steps, extremal_control
+from ._sweep import _max_switches, _n_steps
 
 __all__ = ["DirectionBank", "StepGrid", "costate_search", "direction_bank", "step_grid"]
 
@@ -196,8 +197,9 @@ def _grid_steps(game: SwarmGame, at_least: int) -> int:
     return max(at_least, int(np.ceil(game.horizon * rate / 0.5)))
 
 
+@lru_cache(maxsize=64)
 def step_grid(game: SwarmGame, n_steps: int = GRID_STEPS) -> StepGrid:
-    """The game's :class:`StepGrid` of (at least) ``n_steps`` steps."""
+    """The game's :class:`StepGrid` of (at least) ``n_steps`` steps (cached per game)."""
     return StepGrid(game, _grid_steps(game, n_steps))
 
 
@@ -231,43 +233,11 @@ def _grid_stage(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray,
     equals (bit for bit) that of an earlier moving row leaves it too: from there its
     path *is* that row's (the map depends on the state alone, and the kernel treats rows
     independently), so it takes that row's later values instead of recomputing them.
+    One compiled call (:func:`swarmocp._compiled.grid.grid_stage`).
     """
     grid = step_grid(game)
-    N, M = C.shape[0], x0.shape[0]
-    n_it = max(n_iter, 1)
-    values = np.full((N, n_it), -np.inf)  # each row's value at each iteration it ran
-    states = np.zeros((N, n_it, M))
-    Z = np.full((N, M), np.nan)
-    C = np.array(C, dtype=float)
-    live = np.arange(N)
-    follows: list[tuple[int, int, int]] = []  # (row, leader, iteration of the merge)
-    for it in range(n_it):
-        X = grid.sweep_final_states(C[live], x0)
-        v, G = mixture_objective(game, X, Y, w)
-        values[live, it] = v
-        states[live, it] = X
-        moved = ~(np.max(np.abs(X - Z[live]), axis=1) <= 1e-13)
-        Z[live] = X
-        C[live] = G
-        leaders: dict[bytes, int] = {}
-        keep = moved.copy()
-        for a in np.flatnonzero(moved):
-            key = X[a].tobytes()
-            lead = leaders.get(key)
-            if lead is None:
-                leaders[key] = int(live[a])
-            else:
-                follows.append((int(live[a]), lead, it))
-                keep[a] = False
-        live = live[keep]
-        if not live.size:
-            break
-    for row, lead, it in reversed(follows):  # a leader's own later merges are filled first
-        values[row, it + 1:] = values[lead, it + 1:]
-        states[row, it + 1:] = states[lead, it + 1:]
-    values = np.where(np.isnan(values), -np.inf, values)
-    first = np.argmax(values, axis=1)  # the first of the largest, as a running maximum keeps
-    return values[np.arange(N), first], states[np.arange(N), first]
+    return grid_stage(*grid._edges(), grid.n, _plain(C), _plain(x0), _plain(Y), _plain(w),
+                      float(game.alpha), int(n_iter))
 
 
 def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, *,
@@ -344,13 +314,10 @@ def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray
     if not starts:
         return []
     g = game.graph
-    vals, costs, states = _response.fixed_point_paths(
+    vals, _, states, PT, PU, PK = _response.fixed_point_paths(
         g.sources, g.targets, g.u_min_array, g.u_max_array, float(game.horizon),
         _n_steps(game, 128), _max_switches(game), _plain(x0), _plain(Y), _plain(w),
         float(game.alpha), _plain(np.array(starts)), int(n_iter), int(anderson),
         float(same_atol))
-    out = []
-    for v, c, x in zip(vals, costs, states, strict=True):
-        t, u = extremal_control(game, c)  # the path's best control (the kernel's, again)
-        out.append((float(v), t, u, x))
-    return out
+    return [(float(vals[k]), PT[k, :PK[k] + 1], PU[k, :PK[k]], states[k])
+            for k in range(vals.size)]
