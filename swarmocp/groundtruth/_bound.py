@@ -528,7 +528,8 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
     def add_cut(c: np.ndarray) -> bool:
         return add_cuts([c])[0]
 
-    initial = [np.eye(M)[k] for k in range(M)] + [-np.eye(M)[k] for k in range(M)]
+    eye = np.eye(M)
+    initial = [eye[k] for k in range(M)] + [-eye[k] for k in range(M)]
     if candidate_state is not None:
         initial.append(grad(candidate_state))
     initial.append(grad(x0))
@@ -538,7 +539,7 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
     history: list[tuple[int, float, float]] = []
     interior: np.ndarray | None = None
     upper = math.inf
-    n_vertices = 0
+    last_Zv: np.ndarray | None = None  # the last polytope's vertices (counted at the end)
     convex = alpha <= 1.0
     reason = ""
     relax = 0.0  # added to every support cut (not the simplex facets): P only grows
@@ -574,7 +575,7 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
         Xv = 1.0 / M + Zv @ V.T
         viol = float(np.max(Zv @ A.T - b))
         vals = _phi_batch(game, Xv, Y, w)
-        n_vertices = len({z.tobytes() for z in np.round(Zv, 12) + 0.0})  # as np.unique(axis=0)
+        last_Zv = Zv
         convex, worst = convexity_certified(alpha, Xv, Y)
         top = int(np.argmax(vals))
         upper = float(vals[top]) + lip * (VERTEX_ACCURACY + max(viol, 0.0))
@@ -631,6 +632,8 @@ def best_response_bound(game: SwarmGame, x_own_0: np.ndarray, opponent_final_sta
                     else Xv[k] - np.mean(points, axis=0))
             extra += 1
     seconds = time.perf_counter() - t_start
+    n_vertices = (0 if last_Zv is None  # distinct vertices, as np.unique(axis=0)
+                  else len({z.tobytes() for z in np.round(last_Zv, 12) + 0.0}))
     if not convex:
         upper = math.inf
         if not reason.startswith("phi is not proved convex"):
