@@ -42,7 +42,9 @@ fraction of certified states whose certificate is ``proved`` and the bound's
 median cost (``proof s``; the solver proves where the payoff is convex,
 ``alpha <= 1``, and ``M <= 4``). Every
 per-state record is appended to a JSONL journal, so an interrupted run resumes
-where it stopped (``--journal``); the summary goes to ``--out`` (JSON) and a
+where it stopped (``--journal``; a record is reused only for the same state, by a
+digest of it, and for this code's variants only when solved by the same sources, by
+a digest of the package; others stay in the journal, unused); the summary goes to ``--out`` (JSON) and a
 table to stdout. Every solve starts with empty result memos
 (:func:`swarmocp.groundtruth._bestresponse.clear_memo`), so that a variant run after another
 on the same state does not reuse its exact sweeps (the per-game direction bank
@@ -84,6 +86,7 @@ than 1e-5 (``audit`` in the JSON rows, per state in the journal).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import signal
@@ -159,6 +162,24 @@ def _audit_summary(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
             "not_converged": sum(a["status"] != "CONVERGED" for a in aud),
             "median_wall_time": float(np.median([a["wall_time"] for a in aud])),
             "median_cpu_time": float(np.median([a["cpu_time"] for a in aud]))}
+
+
+def _state_digest(x1: np.ndarray, x2: np.ndarray) -> str:
+    """A short digest of one joint initial state (which states a journal's record is of)."""
+    return hashlib.sha256(np.asarray(x1, float).tobytes() + np.asarray(x2, float).tobytes()
+                          ).hexdigest()[:16]
+
+
+def _code_digest() -> str:
+    """A short digest of the sources of the importable ``swarmocp`` (what solved a record)."""
+    import swarmocp
+
+    h = hashlib.sha256()
+    root = Path(swarmocp.__file__).resolve().parent
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def _record(case: str, alpha: float, i: int, variant: str, x1: np.ndarray, x2: np.ndarray,
@@ -418,6 +439,13 @@ def main(argv: list[str] | None = None) -> int:
     journal.parent.mkdir(parents=True, exist_ok=True)
     done: dict[tuple, dict[str, Any]] = {}
     bdone: dict[tuple, dict[str, Any]] = {}  # the baseline's, of this --baseline's commit only
+    code = _code_digest()
+    states: dict[tuple[str, int], str] = {}  # (case, index) -> digest of this run's state
+    for case in cases:
+        X1, X2 = sample_states(get_case(case).n_vertices, args.n, seed=args.seed)
+        for i in range(args.n):
+            states[(case, i)] = _state_digest(X1[i], X2[i])
+    stale = 0
     if journal.exists():
         for line in journal.read_text().splitlines():
             if line.strip():
@@ -425,10 +453,18 @@ def main(argv: list[str] | None = None) -> int:
                 if "certificate" not in r:  # written before certificates had kinds
                     continue
                 key = (r["case"], r["alpha"], r["index"], r["variant"])
-                if "baseline_commit" not in r:
+                # only a record of this run's state (seed, n) and, for this code's side,
+                # of this code is resumed from: a journal of another run is not mixed in
+                if r.get("state") != states.get((r["case"], r["index"])) or (
+                        "baseline_commit" not in r and r.get("code") != code):
+                    stale += 1
+                elif "baseline_commit" not in r:
                     done[key] = r
                 elif r["baseline_commit"] == commit:
                     bdone[key] = r
+    if stale:
+        print(f"bench_ground_truth: {stale} record(s) of {journal} are of other states or "
+              "code (another --seed or --n, or changed sources): not reused", file=sys.stderr)
     bvp_options = {"max_nodes": args.bvp_max_nodes}
     jobs = []
     for case in cases:
@@ -482,6 +518,9 @@ def main(argv: list[str] | None = None) -> int:
                     base_warm_up_s = rec.pop("warm_up_s", base_warm_up_s)
                     rec.update(baseline_rev=rev, baseline_commit=commit)
                     bdone[(case, alpha, i, v)] = rec
+                rec.update(state=states[(case, i)])
+                if side == "new":
+                    rec.update(code=code)
                 fh.write(json.dumps(rec) + "\n")
                 fh.flush()
                 if bar is not None:
