@@ -44,8 +44,8 @@ median cost (``proof s``; the solver proves where the payoff is convex,
 per-state record is appended to a JSONL journal, so an interrupted run resumes
 where it stopped (``--journal``; a record is reused only for the same state, by a
 digest of it, and for this code's variants only when solved by the same sources, by
-a digest of the package; others stay in the journal, unused); the summary goes to ``--out`` (JSON) and a
-table to stdout. Every solve starts with empty result memos
+a digest of the package; others stay in the journal, unused); the summary goes to
+``--out`` (JSON) and a table to stdout. Every solve starts with empty result memos
 (:func:`swarmocp.groundtruth._bestresponse.clear_memo`), so that a variant run after another
 on the same state does not reuse its exact sweeps (the per-game direction bank
 is kept: it is built once per game, as in any long run). One two-region

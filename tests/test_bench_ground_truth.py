@@ -66,7 +66,7 @@ def test_paper_variant_without_baseline_and_resume(tmp_path: Path, capsys: Any) 
     assert summary2["warm_up_s"] is None  # nothing to solve: no warm-up
 
     # another seed's run on the same journal reuses none of these records: its states differ
-    summary3, records3 = _run(tmp_path, "--seed", "7", *args)
+    _, records3 = _run(tmp_path, "--seed", "7", *args)
     assert len(records3) == len(records2) + len(records)  # all solved again, appended
     assert "are of other states or code" in capsys.readouterr().err
     assert {r["state"] for r in records3[len(records2):]}.isdisjoint(

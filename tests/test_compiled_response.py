@@ -227,7 +227,7 @@ def test_screened_starts_equal_the_python_loop(name, n_polished):
     the Python loop of the best response did: the same order, values and controls."""
     from swarmocp._compiled import response as _response
     from swarmocp.groundtruth._bestresponse import _padded, _vertex_table
-    from swarmocp.groundtruth._sweep import _max_switches, _n_steps
+    from swarmocp.groundtruth._sweep import _max_switches, _n_steps, flow_table
 
     game, x0, Y, w, rng = _problem(name, 5)
     g = game.graph
@@ -241,7 +241,8 @@ def test_screened_starts_equal_the_python_loop(name, n_polished):
     vals, pv, PX, PT, PU, PK = _response.screen_starts(
         g.sources, g.targets, g.u_min_array, g.u_max_array, float(game.horizon),
         _n_steps(game, 128), _max_switches(game), x0, Y, w, float(game.alpha),
-        *_padded(given, E), *_vertex_table(game), R, *_padded(found, E), n_polished, 4)
+        *_padded(given, E), *_vertex_table(game), R, *_padded(found, E), n_polished, 4,
+        *flow_table(game, _n_steps(game, 128)))
     ref_vals, ref = _starts_reference(game, x0, Y, w, given, R, found, n_polished, 4)
     assert len(vals) == len(ref) == 2 + 3 + M + 2 + 2
     np.testing.assert_array_equal(vals, ref_vals)

@@ -124,3 +124,33 @@ def test_kernel_cache_is_emptied_when_the_sources_change(tmp_path, monkeypatch):
     (tmp_path / "swarmocp-kernels.stamp").write_text("another version")
     _jit.check_cache()
     assert not (tmp_path / "flows.expm-1.py311.nbi").exists()
+
+
+@pytest.mark.parametrize("name", ["four-region", "ten-region"])
+def test_a_table_of_step_flows_changes_no_sweep(name):
+    """Sweeps through a table of step flows (filled on the way, then read back) return the
+    controls of sweeps without one, bit for bit; a table of another step is not used."""
+    from swarmocp._compiled import sweep as ksweep
+
+    game = so.get_case(name)
+    g = game.graph
+    n = _sweep._n_steps(game, 128)
+    args = (g.sources, g.targets, g.u_min_array, g.u_max_array)
+    table = ksweep.flow_table(game.n_vertices, game.horizon / n)
+    other = ksweep.flow_table(game.n_vertices, game.horizon / (2 * n))
+    rng = np.random.default_rng(4)
+    for c in rng.normal(size=(40, game.n_vertices)):
+        plain = ksweep.extremal_control(*args, c, game.horizon, n, 130)
+        for _ in range(2):  # the first fills the table, the second reads it
+            tabled = ksweep.extremal_control_tabled(*args, c, game.horizon, n, 130, *table)
+            np.testing.assert_array_equal(tabled[0], plain[0])
+            np.testing.assert_array_equal(tabled[1], plain[1])
+        ksweep.extremal_control_tabled(*args, c, game.horizon, n, 130, *other)
+    keys, flows, meta = table
+    filled = keys >= 0
+    assert meta[1] == filled.sum() > 0 and other[2][1] == 0  # the wrong step: never used
+    for key, Q in zip(keys[filled], flows[filled], strict=True):  # each entry its pattern's
+        pat = np.array([(int(key) >> e) & 1 for e in range(game.n_edges)], dtype=bool)
+        rate = np.where(pat, g.u_max_array, g.u_min_array)
+        np.testing.assert_array_equal(Q, ksweep._step_flow_T(g.sources, g.targets, rate,
+                                                             game.horizon / n, g.n_vertices))

@@ -26,7 +26,7 @@ import numpy as np
 from ._jit import kernel
 from .gradient import grid_forward, grid_gradient
 from .payoff import mixture
-from .sweep import extremal_control, final_state
+from .sweep import extremal_control_tabled, final_state
 
 __all__ = ["fixed_point_paths", "grid_objective", "polish", "screen_starts"]
 
@@ -41,13 +41,14 @@ def _phi(x, Y, w, alpha):
 
 @kernel
 def polish(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, times, u, val, xT,
-           n_polish):
+           n_polish, fkeys, fQ, fmeta):
     """Up to ``n_polish`` rounds: the extremal control of ``grad phi(x(T))`` replaces
     ``(times, u)`` when its payoff exceeds ``val`` by more than ``1e-15``; the first round
     that does not improve ends the loop. Returns ``(val, times, u, x(T))``."""
     for _ in range(n_polish):
         c = _phi(xT, Y, w, alpha)[1]
-        t2, u2 = extremal_control(src, tgt, lo, hi, c, T, n_steps, max_switches)
+        t2, u2 = extremal_control_tabled(src, tgt, lo, hi, c, T, n_steps,
+                                         max_switches, fkeys, fQ, fmeta)
         x2 = final_state(src, tgt, t2, u2, x0)
         v2 = _phi(x2, Y, w, alpha)[0]
         if v2 > val + 1e-15:
@@ -68,7 +69,8 @@ def _put(PT, PU, PK, i, t, u):
 
 
 @kernel
-def _memo_extremal(src, tgt, lo, hi, c, T, n_steps, max_switches, memo_c, memo_t, memo_u):
+def _memo_extremal(src, tgt, lo, hi, c, T, n_steps, max_switches, memo_c, memo_t, memo_u,
+                   fkeys, fQ, fmeta):
     """:func:`.sweep.extremal_control` of ``c``, or the control a sweep of the same costate
     (bit for bit) gave before: ``memo_c[:len(memo_t)]`` with ``memo_t``, ``memo_u``."""
     M = c.shape[0]
@@ -82,7 +84,8 @@ def _memo_extremal(src, tgt, lo, hi, c, T, n_steps, max_switches, memo_c, memo_t
                 break
         if same:
             return memo_t[q], memo_u[q]
-    t, u = extremal_control(src, tgt, lo, hi, c, T, n_steps, max_switches)
+    t, u = extremal_control_tabled(src, tgt, lo, hi, c, T, n_steps,
+                                   max_switches, fkeys, fQ, fmeta)
     q = len(memo_t)
     if q < memo_c.shape[0]:
         memo_c[q] = c
@@ -93,7 +96,7 @@ def _memo_extremal(src, tgt, lo, hi, c, T, n_steps, max_switches, memo_c, memo_t
 
 @kernel
 def screen_starts(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, GT, GU, GK,
-                  VT, VU, VK, R, FT, FU, FK, n_polished, n_polish):
+                  VT, VU, VK, R, FT, FU, FK, n_polished, n_polish, fkeys, fQ, fmeta):
     """The starts of a best response, their exact payoffs, the chosen ones polished.
 
     Controls come padded: ``XT`` (n, Kmax + 1) times, ``XU`` (n, Kmax, E) rates, ``XK``
@@ -136,14 +139,15 @@ def screen_starts(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, G
     memo_u.clear()
     for c in grads:
         t, u = _memo_extremal(src, tgt, lo, hi, c, T, n_steps, max_switches, memo_c, memo_t,
-                              memo_u)
+                              memo_u, fkeys, fQ, fmeta)
         cand_t.append(t)
         cand_u.append(u)
     for j in range(VK.shape[0]):
         cand_t.append(VT[j, :VK[j] + 1].copy())
         cand_u.append(VU[j, :VK[j]].copy())
     for j in range(R.shape[0]):
-        t, u = extremal_control(src, tgt, lo, hi, R[j].copy(), T, n_steps, max_switches)
+        t, u = extremal_control_tabled(src, tgt, lo, hi, R[j].copy(), T, n_steps,
+                                       max_switches, fkeys, fQ, fmeta)
         cand_t.append(t)
         cand_u.append(u)
     for j in range(FK.shape[0]):
@@ -182,7 +186,7 @@ def screen_starts(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, G
             for _ in range(n_polish):
                 c = _phi(xT, Y, w, alpha)[1]
                 t2, u2 = _memo_extremal(src, tgt, lo, hi, c, T, n_steps, max_switches,
-                                        memo_c, memo_t, memo_u)
+                                        memo_c, memo_t, memo_u, fkeys, fQ, fmeta)
                 x2 = final_state(src, tgt, t2, u2, x0)
                 v2 = _phi(x2, Y, w, alpha)[0]
                 if v2 > val + 1e-15:
@@ -206,7 +210,7 @@ def screen_starts(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, G
 
 @kernel
 def fixed_point_paths(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, C0,
-                      n_iter, anderson, same_atol):
+                      n_iter, anderson, same_atol, fkeys, fQ, fmeta):
     """The fixed-point map from each row of ``C0`` (S, M); per path, its best exact point.
 
     Each path iterates ``z <- X(grad phi(z))`` (``X(c)``: the final state of ``c``'s
@@ -237,7 +241,8 @@ def fixed_point_paths(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alph
         n_hist = 0
         started = False
         for _ in range(n_it):
-            t, u = extremal_control(src, tgt, lo, hi, c, T, n_steps, max_switches)
+            t, u = extremal_control_tabled(src, tgt, lo, hi, c, T, n_steps,
+                                           max_switches, fkeys, fQ, fmeta)
             xT = final_state(src, tgt, t, u, x0)
             v, gr = _phi(xT, Y, w, alpha)
             improved = (not started) or v > best_v[s]

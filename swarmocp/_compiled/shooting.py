@@ -14,7 +14,7 @@ import numpy as np
 
 from ._jit import kernel
 from .payoff import mixture
-from .sweep import extremal_control, final_state
+from .sweep import extremal_control_tabled, final_state
 
 __all__ = ["shoot"]
 
@@ -30,7 +30,7 @@ def _own_gradient(x, y, alpha):
 
 @kernel
 def shoot(src, tgt, lo, hi, T, n_steps, max_switches, x1_0, x2_0, y1, y2, alpha, max_iter,
-          atol, anderson):
+          atol, anderson, fkeys, fQ, fmeta):
     """Iterate from the targets ``(y1, y2)``; returns ``(c1, c2, converged, iterations,
     residual)``: the last iterate's terminal costates (its strategies are their extremal
     controls), whether the residual ``max_i |X_i - y_i|`` fell to ``atol``, the
@@ -50,11 +50,13 @@ def shoot(src, tgt, lo, hi, T, n_steps, max_switches, x1_0, x2_0, y1, y2, alpha,
     c2 = np.zeros(M)
     for it in range(1, max_iter + 1):
         c1 = _own_gradient(y1, y2, alpha)
-        t, u = extremal_control(src, tgt, lo, hi, c1, T, n_steps, max_switches)
+        t, u = extremal_control_tabled(src, tgt, lo, hi, c1, T, n_steps,
+                                       max_switches, fkeys, fQ, fmeta)
         f1 = final_state(src, tgt, t, u, x1_0)
         y1_new = f1.copy() if accelerate else y1 + beta * (f1 - y1)
         c2 = _own_gradient(y2, y1_new, alpha)
-        t, u = extremal_control(src, tgt, lo, hi, c2, T, n_steps, max_switches)
+        t, u = extremal_control_tabled(src, tgt, lo, hi, c2, T, n_steps,
+                                       max_switches, fkeys, fQ, fmeta)
         f2 = final_state(src, tgt, t, u, x2_0)
         r1 = 0.0
         r2 = 0.0

@@ -25,7 +25,8 @@ import numpy as np
 from ._jit import kernel
 from .flows import ORDER, apply_fwd, evaluate, expm, series_back
 
-__all__ = ["extremal_arcs", "extremal_control", "final_state"]
+__all__ = ["TABLE_SLOTS", "extremal_arcs", "extremal_control", "extremal_control_tabled",
+           "final_state", "flow_table"]
 
 #: Up to this many vertices the sweep forms each arc's step flow ``expm(delta A^T)``
 #: (one dense ``M x M`` exponential per arc, then ``M^2`` per step); above, every step
@@ -84,6 +85,49 @@ def _step_flow_T(src, tgt, rate, delta, M):
     return expm(AT)
 
 
+#: Slots of a table of step flows (:func:`flow_table`), at most half of them filled.
+TABLE_SLOTS = 4096
+
+
+def flow_table(M, delta, slots=TABLE_SLOTS):
+    """An empty table of the dense step flows ``expm(delta A(u)^T)`` of the sweep's
+    patterns, for ``M`` vertices: ``(keys (slots,) int64, flows (slots, M, M), meta (2,))``
+    with ``meta = (delta, filled)``. A sweep given it (:func:`extremal_control_tabled`)
+    computes a pattern's flow once and reads it back afterwards: the same numbers, as the
+    flow depends on the pattern (and ``delta``) alone. Plain numpy (not compiled)."""
+    return (np.full(slots, -1, dtype=np.int64), np.zeros((slots, M, M)),
+            np.array([float(delta), 0.0]))
+
+
+@kernel
+def _table_step_flow(src, tgt, rate, pat, delta, M, fkeys, fQ, fmeta):
+    """:func:`_step_flow_T` of the pattern ``pat`` (rates ``rate``), through the table
+    ``(fkeys, fQ, fmeta)`` (open addressing on the pattern's bits) where it applies: a
+    table of this ``delta`` and ``M``, at most 62 edges; a full table only reads."""
+    H = fkeys.shape[0]
+    E = src.shape[0]
+    if H == 0 or E > 62 or fQ.shape[1] != M or fmeta[0] != delta:
+        return _step_flow_T(src, tgt, rate, delta, M)
+    key = 0
+    for e in range(E):
+        if pat[e]:
+            key |= 1 << e
+    slot = key % H
+    for _ in range(H):
+        k = fkeys[slot]
+        if k == key:
+            return fQ[slot]
+        if k == -1:
+            Q = _step_flow_T(src, tgt, rate, delta, M)
+            if fmeta[1] < 0.5 * H:
+                fQ[slot] = Q
+                fkeys[slot] = key
+                fmeta[1] += 1.0
+            return Q
+        slot = (slot + 1) % H
+    return _step_flow_T(src, tgt, rate, delta, M)
+
+
 @kernel
 def _matvec(Q, v, out):
     M = v.shape[0]
@@ -109,7 +153,8 @@ def _new_pattern(lam, src, tgt, pat, active, tie, out):
 
 
 @kernel
-def extremal_arcs(src, tgt, lo, hi, active, c, pat0, T, n_steps, tie, scale, max_switches):
+def extremal_arcs(src, tgt, lo, hi, active, c, pat0, T, n_steps, tie, scale, max_switches,
+                  fkeys, fQ, fmeta):
     """The bang-bang control maximizing ``c . x(T)``, backward from ``T``.
 
     Integrates ``dlam/dt = -A(u(lam))^T lam``, ``lam(T) = c``, with the hard law
@@ -157,7 +202,7 @@ def extremal_arcs(src, tgt, lo, hi, active, c, pat0, T, n_steps, tie, scale, max
         for i in range(M):
             lam_c[i] = lam[i]
         if dense and m > 0:
-            Q = _step_flow_T(src, tgt, rate, delta, M)
+            Q = _table_step_flow(src, tgt, rate, pat, delta, M, fkeys, fQ, fmeta)
         j = 0
         while j < m:
             if dense:
@@ -243,12 +288,20 @@ def final_state(src, tgt, times, u, x0):
 
 @kernel
 def extremal_control(src, tgt, lo, hi, c, T, n_steps, max_switches):
+    """:func:`extremal_control_tabled` without a table of step flows."""
+    return extremal_control_tabled(src, tgt, lo, hi, c, T, n_steps, max_switches,
+                                   np.empty(0, np.int64), np.empty((0, 1, 1)), np.zeros(2))
+
+
+@kernel
+def extremal_control_tabled(src, tgt, lo, hi, c, T, n_steps, max_switches, fkeys, fQ, fmeta):
     """The bang-bang control maximizing ``c . x(T)`` as ``(times (K+1,), u (K, E))``.
 
     The pattern at ``T`` is the law's, with ties (``|lam_t - lam_s| <= 1e-13 scale``,
     ``scale = max_e |c_t - c_s|``) decided by the backward derivative (a probe of the
     flow over ``1e-7``); then :func:`extremal_arcs`, zero-length arcs (below
-    ``1e-14 T``) dropped, neighbouring arcs with equal controls merged.
+    ``1e-14 T``) dropped, neighbouring arcs with equal controls merged. The step flows
+    go through the table ``(fkeys, fQ, fmeta)`` (:func:`flow_table`; empty: none).
     """
     M = c.shape[0]
     E = src.shape[0]
@@ -281,7 +334,7 @@ def extremal_control(src, tgt, lo, hi, c, T, n_steps, max_switches):
             if abs(d) <= tie:
                 pat[e] = ((probe[tgt[e]] - probe[src[e]]) - d) > 0 and active[e]
     arcs_t, arcs_pat = extremal_arcs(src, tgt, lo, hi, active, c, pat, T, n_steps, tie,
-                                     scale, max_switches)
+                                     scale, max_switches, fkeys, fQ, fmeta)
     K = arcs_pat.shape[0]
     # forward order, zero-length arcs dropped, equal neighbours merged
     times = np.empty(K + 1)

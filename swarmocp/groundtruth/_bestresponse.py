@@ -53,7 +53,7 @@ from ..simulate import simulate
 from ._checks import sums_to_one
 from ._costate import _plain, costate_search, direction_bank, mixture_objective
 from ._sweep import _MEMO as _SWEEP_MEMO
-from ._sweep import _max_switches, _memo_put, _n_steps, extremal_control, final_state
+from ._sweep import _max_switches, _memo_put, _n_steps, extremal_control, final_state, flow_table
 from ._sweep import clear_memo as sweep_clear_memo
 
 __all__ = ["BestResponse", "BestResponseOptions", "NashGap", "best_response", "clear_memo",
@@ -458,7 +458,8 @@ def _polish(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray, times
         v, t, u2, x = _response.polish(
             g.sources, g.targets, g.u_min_array, g.u_max_array, float(game.horizon),
             _n_steps(game, 128), _max_switches(game), _plain(x0), _plain(Y), _plain(w),
-            float(game.alpha), times, u, float(val), _plain(xT), int(n_polish))
+            float(game.alpha), times, u, float(val), _plain(xT), int(n_polish),
+            *flow_table(game, _n_steps(game, 128)))
         hit = (np.array([v]), t, u2, x)
         _memo_put(key, hit)  # exact reuse: the kernel is deterministic
     return float(hit[0][0]), hit[1].copy(), hit[2].copy(), hit[3].copy()
@@ -554,7 +555,8 @@ def _best_response(game: SwarmGame, player: int, x0: np.ndarray, Y: np.ndarray, 
         g.sources, g.targets, g.u_min_array, g.u_max_array, float(T), _n_steps(game, 128),
         _max_switches(game), x0, Y, w, float(game.alpha), *_padded(given, g.n_edges), VT, VU,
         VK, R, *_padded(found_controls, g.n_edges),
-        -1 if n_polished is None else int(n_polished), int(n_polish))
+        -1 if n_polished is None else int(n_polished), int(n_polish),
+        *flow_table(game, _n_steps(game, 128)))
     vals = [float(v) for v in vals_a]
     polished = [(float(pv[k]), PT[k, :PK[k] + 1], PU[k, :PK[k]], PX[k])
                 for k in range(pv.size)]

@@ -54,7 +54,7 @@ from .._compiled.grid import grid_final_states, grid_flows, grid_forward, grid_s
 from .._compiled.screen import distinct_rows
 from .._pwc import compress
 from ..game import SwarmGame
-from ._sweep import _max_switches, _n_steps
+from ._sweep import _max_switches, _n_steps, flow_table
 
 __all__ = ["DirectionBank", "StepGrid", "costate_search", "direction_bank", "step_grid"]
 
@@ -318,6 +318,6 @@ def costate_search(game: SwarmGame, x0: np.ndarray, Y: np.ndarray, w: np.ndarray
         g.sources, g.targets, g.u_min_array, g.u_max_array, float(game.horizon),
         _n_steps(game, 128), _max_switches(game), _plain(x0), _plain(Y), _plain(w),
         float(game.alpha), _plain(np.array(starts)), int(n_iter), int(anderson),
-        float(same_atol))
+        float(same_atol), *flow_table(game, _n_steps(game, 128)))
     return [(float(vals[k]), PT[k, :PK[k] + 1], PU[k, :PK[k]], states[k])
             for k in range(vals.size)]

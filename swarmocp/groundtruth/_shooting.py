@@ -37,7 +37,7 @@ from ..policy import OpenLoopSchedule
 from ._candidate import Candidate, CandidateStatus
 from ._costate import _plain
 from ._strategy import Strategy
-from ._sweep import _max_switches, _n_steps, extremal_control
+from ._sweep import _max_switches, _n_steps, extremal_control, flow_table
 
 __all__ = ["GUESSES", "initial_guess", "shoot"]
 
@@ -108,7 +108,7 @@ def shoot(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, s1: Strategy, s2:
         g.sources, g.targets, g.u_min_array, g.u_max_array, float(game.horizon),
         _n_steps(game, 128), _max_switches(game), _plain(x1_0), _plain(x2_0),
         _plain(s1.final), _plain(s2.final), float(game.alpha), int(max_iter), float(atol),
-        int(anderson))
+        int(anderson), *flow_table(game, _n_steps(game, 128)))
     if it == 0:  # no iteration: the pair as given
         return Candidate(s1=s1, s2=s2, converged=False, iterations=0, residual=float(res),
                          status=CandidateStatus.NOT_CONVERGED, method="shooting",

@@ -15,12 +15,14 @@ reachable set.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from .._compiled import sweep as _kernels
 from ..game import SwarmGame
 
-__all__ = ["clear_memo", "extremal_control", "final_state"]
+__all__ = ["clear_memo", "extremal_control", "final_state", "flow_table"]
 
 _STEPS: dict[tuple, int] = {}
 
@@ -133,6 +135,27 @@ def _extremal_control(game: SwarmGame, c: np.ndarray, *, n_steps: int = 128,
     g = game.graph
     n_steps = _n_steps(game, n_steps)
     max_switches = _max_switches(game) if max_switches is None else max_switches
-    return _kernels.extremal_control(g.sources, g.targets, g.u_min_array, g.u_max_array,
-                                     np.ascontiguousarray(c, dtype=float),
-                                     float(game.horizon), int(n_steps), int(max_switches))
+    return _kernels.extremal_control_tabled(
+        g.sources, g.targets, g.u_min_array, g.u_max_array,
+        np.ascontiguousarray(c, dtype=float), float(game.horizon), int(n_steps),
+        int(max_switches), *flow_table(game, n_steps))
+
+
+_TABLES: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def flow_table(game: SwarmGame, n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The table of dense step flows of ``game``'s sweeps on ``n_steps`` detection steps
+    (:func:`swarmocp._compiled.sweep.flow_table`), one per game, step count and thread (the
+    kernels fill it; results never depend on it: a flow read back is the flow computed)."""
+    key = (game, int(n_steps), threading.get_ident())
+    table = _TABLES.get(key)
+    if table is None:
+        if len(_TABLES) >= 64:
+            _TABLES.clear()
+        M = game.n_vertices
+        dense = M <= _kernels.DENSE_MAX_M and game.n_edges <= 62
+        table = _kernels.flow_table(M, game.horizon / n_steps,
+                                    _kernels.TABLE_SLOTS if dense else 0)
+        _TABLES[key] = table
+    return table
