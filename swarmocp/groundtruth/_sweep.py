@@ -151,7 +151,7 @@ def flow_table(game: SwarmGame, n_steps: int) -> tuple[np.ndarray, np.ndarray, n
     key = (game, int(n_steps), threading.get_ident())
     table = _TABLES.get(key)
     if table is None:
-        if len(_TABLES) >= 64:
+        if len(_TABLES) >= 16:  # at most 16 x 4096 flows of 12 x 12 (75 MB)
             _TABLES.clear()
         M = game.n_vertices
         dense = M <= _kernels.DENSE_MAX_M and game.n_edges <= 62
