@@ -23,7 +23,7 @@ from swarmocp import (
 )
 from swarmocp.bimatrix import solve_bimatrix
 from swarmocp.cli import main
-from swarmocp.groundtruth import restart_guesses
+from swarmocp.groundtruth import SolveOptions, restart_guesses
 from swarmocp.groundtruth._bestresponse import _OBJ_MEMO, clear_memo
 from swarmocp.groundtruth._sweep import _MEMO, extremal_control
 
@@ -613,3 +613,15 @@ def test_the_proof_replaces_the_full_round_and_changes_no_answer():
                 n_proved += 1
                 assert a["best_responses"] < b["best_responses"]  # no full round
     assert n_proved >= 4
+
+
+def test_the_double_oracle_budget_certifies_a_slow_ten_region_mixture():
+    """Ten-region, alpha 20, state 14 of seed 2034: best responses cycle and the double
+    oracle needs 27 iterations; 25 (the former default) left it uncertified."""
+    game = so.get_case("ten-region", alpha=20.0)
+    X1, X2 = so.sample_states(10, 60, seed=2034)
+    short = so.solve_open_loop(game, X1[14], X2[14], options=SolveOptions(max_oracle=25))
+    assert short.status == Status.BEST_RESPONSE_CYCLE and not short.success
+    r = so.solve_open_loop(game, X1[14], X2[14])
+    assert r.status == Status.CERTIFIED_MIXED and r.nash_gap <= 1e-5
+    assert "27 iteration(s)" in r.message

@@ -64,8 +64,11 @@ class SolveOptions:
         Seed of the restarts.
     double_oracle : bool, default True
         Search for a mixed equilibrium when no pure one was certified.
-    max_oracle : int, default 25
-        Double-oracle iterations (>= 1).
+    max_oracle : int, default 50
+        Double-oracle iterations (>= 1). A state stops earlier where its mixture is
+        certified; 25 left one ten-region state at ``alpha = 20`` uncertified (its
+        gains 1.5e-5 after 25 iterations; certified after 27, benchmarks/RESULTS.md,
+        2026-12-21, third session).
     pmp_max_iter : int, default 40
         Shooting iterations (0: no PMP stage).
     output_points : int, default 101
@@ -97,7 +100,7 @@ class SolveOptions:
     restarts: int | None = None
     seed: int = 0
     double_oracle: bool = True
-    max_oracle: int = 25
+    max_oracle: int = 50
     pmp_max_iter: int = 40
     output_points: int = 101
     best_response: BestResponseOptions = field(default_factory=BestResponseOptions)

@@ -479,7 +479,7 @@ def solve_open_loop(game: SwarmGame, x1_0: np.ndarray, x2_0: np.ndarray, *,
     double_oracle : bool, default True
         Search for a mixed equilibrium when no pure one was certified (over the
         strategies visited by the first candidate that cycled or hit the limit).
-    max_oracle : int, default 25
+    max_oracle : int, default 50
         Double-oracle iterations.
     pmp_max_iter : int, default 40
         Shooting iterations (0: skip the PMP stage and iterate best responses
