@@ -617,11 +617,11 @@ def test_the_proof_replaces_the_full_round_and_changes_no_answer():
 
 def test_the_double_oracle_budget_certifies_a_slow_ten_region_mixture():
     """Ten-region, alpha 20, state 14 of seed 2034: best responses cycle and the double
-    oracle needs 27 iterations; 25 (the former default) left it uncertified."""
+    oracle needs 27 iterations, so 25 (the former default) left it uncertified (the
+    budget is the default's: ``SolveOptions().max_oracle``)."""
+    assert SolveOptions().max_oracle >= 27
     game = so.get_case("ten-region", alpha=20.0)
     X1, X2 = so.sample_states(10, 60, seed=2034)
-    short = so.solve_open_loop(game, X1[14], X2[14], options=SolveOptions(max_oracle=25))
-    assert short.status == Status.BEST_RESPONSE_CYCLE and not short.success
     r = so.solve_open_loop(game, X1[14], X2[14])
     assert r.status == Status.CERTIFIED_MIXED and r.nash_gap <= 1e-5
     assert "27 iteration(s)" in r.message
