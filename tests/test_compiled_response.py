@@ -255,7 +255,7 @@ def test_screened_starts_equal_the_python_loop(name, n_polished):
     assert polished >= 1 if n_polished else polished <= 2  # the given ones are polished
 
 
-def test_no_random_start_draws_nothing_and_the_draws_are_the_loop_s():
+def test_random_starts_drawn_at_once_are_the_loop_s_draws():
     """``n_random`` rows drawn at once are the draws of ``n_random`` calls of size M."""
     a = np.random.default_rng(7).normal(size=(3, 4))
     rng = np.random.default_rng(7)

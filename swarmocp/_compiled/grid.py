@@ -322,10 +322,9 @@ def grid_forward(src, dst, lo, hi, delta, pats, x0):
 
 
 @kernel
-def grid_final_states(src, dst, lo, hi, delta, n, C, x0):
-    """The rows' final states ``(N, M)`` from ``x0``: :func:`grid_sweep` then
-    :func:`grid_forward`, one row at a time (the same numbers, without the patterns)."""
-    N, M = C.shape
+def _row_workspace(src, lo, hi, delta, n, M):
+    """What :func:`_row_final_state` needs for sweeps of ``n`` steps of ``delta``: the
+    uniform rate, both series tables, the active edges and scratch arrays."""
     E = src.shape[0]
     q = uniform_rate(src, hi, M)
     mb, cap_b, Ks_b, coef_b = series_table(q, delta, n, MAX_RUN_BACK)
@@ -333,18 +332,31 @@ def grid_final_states(src, dst, lo, hi, delta, n, C, x0):
     active = np.empty(E, dtype=np.bool_)
     for e in range(E):
         active[e] = hi[e] > lo[e]
-    pats = np.zeros((n, 1, E), dtype=np.bool_)
+    return (q, mb, cap_b, Ks_b, coef_b, mf, cap_f, Ks_f, coef_f, active,
+            np.zeros((n, 1, E), dtype=np.bool_), np.empty(M), np.empty(E), np.empty((4, M)),
+            np.empty((coef_b.shape[1], M)))
+
+
+@kernel
+def _row_final_state(c, x0, src, dst, lo, hi, ws, out):
+    """One row's final state from ``x0`` (into ``out``): the backward sweep of ``c``, then
+    the forward pass through its patterns (workspace ``ws``: :func:`_row_workspace`)."""
+    q, mb, cap_b, Ks_b, coef_b, mf, cap_f, Ks_f, coef_f, active, pats, v, a, S, T = ws
+    _sweep_row(c, src, dst, lo, hi, active, q, mb, cap_b, Ks_b, coef_b, pats, 0, v, a, S, T)
+    _forward_row(x0, src, dst, lo, hi, q, mf, cap_f, Ks_f, coef_f, pats, 0, v, a, S)
+    for i in range(out.shape[0]):
+        out[i] = v[i]
+
+
+@kernel
+def grid_final_states(src, dst, lo, hi, delta, n, C, x0):
+    """The rows' final states ``(N, M)`` from ``x0``: :func:`grid_sweep` then
+    :func:`grid_forward`, one row at a time (the same numbers, without the patterns)."""
+    N, M = C.shape
+    ws = _row_workspace(src, lo, hi, delta, n, M)
     X = np.empty((N, M))
-    v = np.empty(M)
-    a = np.empty(E)
-    S = np.empty((4, M))
-    T = np.empty((coef_b.shape[1], M))
     for r in range(N):
-        _sweep_row(C[r], src, dst, lo, hi, active, q, mb, cap_b, Ks_b, coef_b, pats, 0, v, a,
-                   S, T)
-        _forward_row(x0, src, dst, lo, hi, q, mf, cap_f, Ks_f, coef_f, pats, 0, v, a, S)
-        for i in range(M):
-            X[r, i] = v[i]
+        _row_final_state(C[r], x0, src, dst, lo, hi, ws, X[r])
     return X
 
 
@@ -435,19 +447,8 @@ def grid_stage(src, dst, lo, hi, delta, n, C, x0, Y, w, alpha, n_it):
     loop that sweeps every live row at every iteration (tests/test_compiled_grid.py).
     """
     N, M = C.shape
-    E = src.shape[0]
     n_it = max(n_it, 1)
-    q = uniform_rate(src, hi, M)
-    mb, cap_b, Ks_b, coef_b = series_table(q, delta, n, MAX_RUN_BACK)
-    mf, cap_f, Ks_f, coef_f = series_table(q, delta, n, MAX_RUN)
-    active = np.empty(E, dtype=np.bool_)
-    for e in range(E):
-        active[e] = hi[e] > lo[e]
-    pats = np.zeros((n, 1, E), dtype=np.bool_)
-    v = np.empty(M)
-    a = np.empty(E)
-    S = np.empty((4, M))
-    T = np.empty((coef_b.shape[1], M))
+    ws = _row_workspace(src, lo, hi, delta, n, M)
     values = np.full((N, n_it), -np.inf)
     states = np.zeros((N, n_it, M))
     Cw = C.copy()
@@ -462,12 +463,7 @@ def grid_stage(src, dst, lo, hi, delta, n, C, x0, Y, w, alpha, n_it):
     lead_of = np.empty(N, np.int64)  # per live position: the position it follows, or -1
     for it in range(n_it):
         for p in range(n_live):
-            r = live[p]
-            _sweep_row(Cw[r], src, dst, lo, hi, active, q, mb, cap_b, Ks_b, coef_b, pats, 0,
-                       v, a, S, T)
-            _forward_row(x0, src, dst, lo, hi, q, mf, cap_f, Ks_f, coef_f, pats, 0, v, a, S)
-            for i in range(M):
-                X[p, i] = v[i]
+            _row_final_state(Cw[live[p]], x0, src, dst, lo, hi, ws, X[p])
         vals, G = mixture(X[:n_live], Y, w, alpha)
         n_keep = 0
         for p in range(n_live):

@@ -69,6 +69,15 @@ def _put(PT, PU, PK, i, t, u):
 
 
 @kernel
+def _unpad(PT, PU, PK, out_t, out_u):
+    """Append the padded controls ``(PT, PU, PK)`` (as :func:`_put` writes them) to the
+    lists ``out_t``, ``out_u`` as plain ``(times, u)`` arrays."""
+    for j in range(PK.shape[0]):
+        out_t.append(PT[j, :PK[j] + 1].copy())
+        out_u.append(PU[j, :PK[j]].copy())
+
+
+@kernel
 def _memo_extremal(src, tgt, lo, hi, c, T, n_steps, max_switches, memo_c, memo_t, memo_u,
                    fkeys, fQ, fmeta):
     """:func:`.sweep.extremal_control` of ``c``, or the control a sweep of the same costate
@@ -131,8 +140,8 @@ def screen_starts(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, G
     grads.append(_phi(x0.copy(), Y, w, alpha)[1])
     # the extremal controls met (one sweep per distinct costate, bit for bit: a given
     # start's first polishing round sweeps the costate of its gradient start again)
-    memo_c = np.empty((len(grads) + max(n_polish, 0) * (nG + VK.shape[0] + R.shape[0]
-                                                        + FK.shape[0] + len(grads)), M))
+    n_starts = nG + len(grads) + VK.shape[0] + R.shape[0] + FK.shape[0]
+    memo_c = np.empty((len(grads) + R.shape[0] + max(n_polish, 0) * n_starts, M))
     memo_t = [np.empty(0)]
     memo_u = [np.empty((0, E))]
     memo_t.clear()
@@ -142,17 +151,13 @@ def screen_starts(src, tgt, lo, hi, T, n_steps, max_switches, x0, Y, w, alpha, G
                               memo_u, fkeys, fQ, fmeta)
         cand_t.append(t)
         cand_u.append(u)
-    for j in range(VK.shape[0]):
-        cand_t.append(VT[j, :VK[j] + 1].copy())
-        cand_u.append(VU[j, :VK[j]].copy())
+    _unpad(VT, VU, VK, cand_t, cand_u)
     for j in range(R.shape[0]):
-        t, u = extremal_control_tabled(src, tgt, lo, hi, R[j].copy(), T, n_steps,
-                                       max_switches, fkeys, fQ, fmeta)
+        t, u = _memo_extremal(src, tgt, lo, hi, R[j].copy(), T, n_steps, max_switches,
+                              memo_c, memo_t, memo_u, fkeys, fQ, fmeta)
         cand_t.append(t)
         cand_u.append(u)
-    for j in range(FK.shape[0]):
-        cand_t.append(FT[j, :FK[j] + 1].copy())
-        cand_u.append(FU[j, :FK[j]].copy())
+    _unpad(FT, FU, FK, cand_t, cand_u)
     N = len(cand_t)
     vals = np.empty(N)
     X = np.empty((N, M))
